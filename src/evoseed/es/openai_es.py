@@ -1,0 +1,311 @@
+"""The OpenAI evolution strategy as evorobotpy runs it, with an ask/tell interface.
+
+Salimans, Ho, Chen, Sidor & Sutskever (2017), "Evolution Strategies as a Scalable Alternative to
+Reinforcement Learning", arXiv:1703.03864 (Algorithm 2 with antithetic sampling, centred-rank
+fitness shaping, optional weight decay, Adam), in the exact form of evorobotpy's
+``bin/salimans.py`` (``[ADAPT] algo = Salimans``). One generation, B antithetic pairs:
+
+1. eps_b ~ N(0, I), b < B, keyed by (seed, generation, b) (:mod:`evoseed.es.noise`);
+   candidate 2b = c + sigma * eps_b, candidate 2b + 1 = c - sigma * eps_b.
+2. fitness (maximised) of the 2B candidates; centred ranks u (:mod:`evoseed.es.shaping`);
+   w_b = u[2b] - u[2b + 1].
+3. g = sum_b w_b eps_b / (2B) (not divided by sigma, as evorobotpy); descent direction d = -g,
+   plus 0.005 * c with weight decay.
+4. Adam step on d with t = the generation number, 1-based (:mod:`evoseed.es.adam`).
+
+Everything a rank needs to rebuild a generation is in :class:`ESState` and the run seed, so the
+MPI layer exchanges fitness values only. The gradient is accumulated by regenerating eps_b pair by
+pair in a fixed sequential order, so it does not depend on BLAS, on threads or on how many ranks
+evaluated the candidates, and it needs O(n) memory.
+
+evorobotpy's generation, and how its steps map onto this interface::
+
+    X = es.candidates(my_pairs)          # each rank, its share (or X = es.ask() serially)
+    fitness = exchange(evaluate(X))      # (2B,), candidate order
+    centroid_fit = evaluate(es.state.centroid)
+    x_gen = es.generalisation_candidate(fitness, centroid_fit)
+    gen_fit = evaluate_generalisation(x_gen)
+    es.state.steps += steps_taken        # the caller counts environment steps
+    info = es.tell(fitness, centroid_fitness=centroid_fit)   # best over samples, then centroid
+    es.update_best_generalisation(gen_fit, x_gen)
+
+Passing ``centroid_fitness`` to :meth:`OpenAIES.tell` (rather than calling :meth:`update_best`
+before it) keeps evorobotpy's order of the best-so-far updates: samples first, then the centroid,
+which decides ties (a centroid equal to the best sample does not replace it).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import numbers
+from collections.abc import Iterable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .adam import adam_step
+from .noise import perturbation, perturbations
+from .shaping import centered_ranks, pair_weights
+
+__all__ = ["ESState", "OpenAIES", "INITIAL_BEST", "WEIGHT_DECAY"]
+
+#: evorobotpy's initial ``bestfit`` / ``bestgfit``.
+INITIAL_BEST = -999999999.0
+#: evorobotpy's weight-decay coefficient (``wdecay = 1``): d = -g + 0.005 * c.
+WEIGHT_DECAY = 0.005
+
+
+@dataclass
+class ESState:
+    """Everything that changes from one generation to the next.
+
+    ``generation`` counts completed generations (0 before the first); the generation about to
+    run, and the Adam step it takes, is ``generation + 1``. ``steps`` counts environment steps
+    (the caller adds to it). The best-so-far fields follow evorobotpy's ``bestfit``/``bestsol``
+    and ``bestgfit``/``bestgsol`` (generalisation).
+    """
+
+    centroid: np.ndarray
+    m: np.ndarray
+    v: np.ndarray
+    generation: int = 0
+    steps: int = 0
+    best_fitness: float = INITIAL_BEST
+    best_params: np.ndarray | None = None
+    best_gen_fitness: float = INITIAL_BEST
+    best_gen_params: np.ndarray | None = None
+
+    @classmethod
+    def initial(cls, x0: ArrayLike) -> ESState:
+        centroid = np.array(x0, dtype=np.float64)  # a copy
+        return cls(centroid=centroid, m=np.zeros_like(centroid), v=np.zeros_like(centroid))
+
+    def copy(self) -> ESState:
+        """A deep copy: no array is shared with ``self``."""
+
+        def cp(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a.copy()
+
+        return replace(self, centroid=self.centroid.copy(), m=self.m.copy(), v=self.v.copy(),
+                       best_params=cp(self.best_params), best_gen_params=cp(self.best_gen_params))
+
+    def fingerprint(self) -> str:
+        """A cheap checksum of what every rank must agree on (centroid, m, v, generation).
+
+        Bit-exact: ranks whose states differ in any bit get different fingerprints.
+        """
+        h = hashlib.blake2b(digest_size=16)
+        h.update(np.int64(self.generation).tobytes())
+        for a in (self.centroid, self.m, self.v):
+            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+        return h.hexdigest()
+
+
+def _positive_int(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or int(value) < 1:
+        raise ValueError(f"{name} must be a positive int, got {value!r}")
+    return int(value)
+
+
+def _positive_float(name: str, value: object) -> float:
+    value = float(value)  # type: ignore[arg-type]
+    if not np.isfinite(value) or value <= 0.0:
+        raise ValueError(f"{name} must be a finite float > 0, got {value!r}")
+    return value
+
+
+class OpenAIES:
+    """OpenAI-ES (Salimans et al. 2017, arXiv:1703.03864) as evorobotpy runs it; ask/tell.
+
+    Parameters
+    ----------
+    x0 : initial centroid, shape (n,).
+    pairs : B, the number of antithetic pairs (evorobotpy's ``sampleSize``); ``popsize = 2B``.
+    noise_std : sigma (``noiseStdDev``).
+    stepsize : Adam step size (``stepsize``).
+    wdecay : add 0.005 * c to the descent direction (``wdecay = 1``).
+    seed : the run seed; the perturbations are a pure function of (seed, generation, pair).
+
+    Example, as a plain optimiser (fitness is maximised):
+
+    >>> import numpy as np
+    >>> es = OpenAIES(np.zeros(10), pairs=20, seed=3)
+    >>> for _ in range(300):
+    ...     X = es.ask()
+    ...     info = es.tell(-np.sum(X**2, axis=1))
+    >>> es.state.generation
+    300
+    >>> bool(np.linalg.norm(es.state.centroid) < 0.1)
+    True
+    """
+
+    def __init__(self, x0: ArrayLike, pairs: int, noise_std: float = 0.02, stepsize: float = 0.01,
+                 wdecay: bool = False, seed: int = 1):
+        centroid = np.array(x0, dtype=np.float64)
+        if centroid.ndim != 1 or centroid.shape[0] == 0:
+            raise ValueError(f"x0 must be a non-empty 1-D vector, got shape {centroid.shape}")
+        if not np.isfinite(centroid).all():
+            raise ValueError("x0 must be finite")
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or int(seed) < 0:
+            raise ValueError(f"seed must be a non-negative int, got {seed!r}")
+        self.pairs = _positive_int("pairs", pairs)
+        self.noise_std = _positive_float("noise_std", noise_std)
+        self.stepsize = _positive_float("stepsize", stepsize)
+        self.wdecay = bool(wdecay)
+        self.seed = int(seed)
+        self.nparams = centroid.shape[0]
+        self.state = ESState.initial(centroid)
+
+    @property
+    def popsize(self) -> int:
+        return 2 * self.pairs
+
+    # -- ask ---------------------------------------------------------------------------------
+
+    def _check_pairs(self, pair_ids: Iterable[int]) -> list[int]:
+        ids = [int(b) for b in pair_ids]
+        bad = [b for b in ids if not 0 <= b < self.pairs]
+        if bad:
+            raise ValueError(f"pair ids must be in [0, {self.pairs}), got {bad[:5]}")
+        return ids
+
+    def candidates(self, pair_ids: Iterable[int]) -> np.ndarray:
+        """Candidates of the listed pairs for the generation about to run: (2 * len(pair_ids), n).
+
+        Rows [c + sigma * eps_b, c - sigma * eps_b] for each b in the order listed; the rows of
+        pair b are rows 2b and 2b + 1 of :meth:`ask`, bit for bit. One MPI rank calls this for
+        its share.
+        """
+        ids = self._check_pairs(pair_ids)
+        c_n = self.state.centroid
+        eps_bn = perturbations(self.seed, self.state.generation + 1, ids, self.nparams)
+        step_bn = self.noise_std * eps_bn
+        x_kn = np.empty((2 * len(ids), self.nparams), dtype=np.float64)
+        x_kn[0::2] = c_n + step_bn
+        x_kn[1::2] = c_n - step_bn
+        return x_kn
+
+    def ask(self) -> np.ndarray:
+        """All 2B candidates of the generation about to run, in candidate order: (2B, n)."""
+        return self.candidates(range(self.pairs))
+
+    def candidate(self, index: int) -> np.ndarray:
+        """Candidate ``index`` (0 <= index < 2B) of the generation about to run: (n,)."""
+        index = int(index)
+        if not 0 <= index < self.popsize:
+            raise ValueError(f"candidate index must be in [0, {self.popsize}), got {index}")
+        eps_n = perturbation(self.seed, self.state.generation + 1, index // 2, self.nparams)
+        if index % 2 == 0:
+            return self.state.centroid + self.noise_std * eps_n
+        return self.state.centroid - self.noise_std * eps_n
+
+    # -- tell --------------------------------------------------------------------------------
+
+    def _check_fitness(self, fitness: ArrayLike) -> np.ndarray:
+        fitness_p = np.asarray(fitness, dtype=np.float64)
+        if fitness_p.shape != (self.popsize,):
+            raise ValueError(f"fitness must have shape ({self.popsize},) (2 * pairs, candidate "
+                             f"order [+eps_0, -eps_0, +eps_1, ...]), got shape {fitness_p.shape}")
+        return fitness_p
+
+    @staticmethod
+    def _nan_to_worst(fitness_p: np.ndarray) -> tuple[np.ndarray, int]:
+        nan_p = np.isnan(fitness_p)
+        return np.where(nan_p, -np.inf, fitness_p), int(nan_p.sum())
+
+    def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float) -> np.ndarray:
+        """What evorobotpy tests for generalisation this generation (call it before :meth:`tell`).
+
+        The centroid if ``centroid_fitness`` is strictly greater than the best sample fitness,
+        else the best sample: the top of the stable ascending sort, i.e. of tied best samples
+        the one with the *highest* index (evorobotpy's ``index[2B - 1]``). Returns a copy.
+        """
+        fitness_p, _ = self._nan_to_worst(self._check_fitness(fitness))
+        order_p = np.argsort(fitness_p, kind="stable")
+        top = int(order_p[-1])
+        if centroid_fitness > fitness_p[top]:
+            return self.state.centroid.copy()
+        return self.candidate(top)
+
+    def tell(self, fitness: ArrayLike, centroid_fitness: float | None = None) -> dict[str, Any]:
+        """Finish the generation: best-so-far, ranks, gradient, Adam step; returns information.
+
+        ``fitness`` has shape (2B,) in candidate order and is maximised. NaN counts as the worst
+        value (it becomes -inf before ranking; it never becomes the best). If
+        ``centroid_fitness`` is given, the centroid that produced these candidates enters the
+        best-so-far after the samples, as in evorobotpy.
+
+        Returned keys: ``generation`` (the one just completed), ``weights`` (w_b, (B,)),
+        ``utilities`` (u, (2B,)), ``nan_count``, ``best_index`` (candidate at the top of the
+        ranking), ``best_sample_fitness``, ``mean_fitness`` (over non-NaN values),
+        ``grad_norm`` (||g||), ``step_norm`` (||delta c||).
+        """
+        fitness_p = self._check_fitness(fitness)
+        ranked_p, nan_count = self._nan_to_worst(fitness_p)
+        state = self.state
+        generation = state.generation + 1
+        n, B = self.nparams, self.pairs
+        c_n = state.centroid
+
+        # Best so far over the samples in candidate order, strictly greater replaces: the result
+        # of evorobotpy's sequential updateBest is the first index holding the maximum.
+        first_best = int(np.argmax(ranked_p))
+        if ranked_p[first_best] > state.best_fitness:
+            state.best_fitness = float(fitness_p[first_best])
+            state.best_params = self.candidate(first_best)
+        if centroid_fitness is not None:
+            self.update_best(centroid_fitness, c_n)
+
+        u_p = centered_ranks(ranked_p)
+        w_b = pair_weights(u_p)
+
+        # Regenerate eps_b pair by pair: fixed sequential order, O(n) memory.
+        g_n = np.zeros(n, dtype=np.float64)
+        for b in range(B):
+            g_n += w_b[b] * perturbation(self.seed, generation, b, n)
+        g_n /= 2 * B
+
+        if self.wdecay:
+            d_n = -g_n + WEIGHT_DECAY * c_n
+        else:
+            d_n = -g_n
+        delta_n, m_n, v_n = adam_step(state.m, state.v, generation, d_n, self.stepsize)
+
+        state.centroid = c_n + delta_n  # a new array: earlier copies of the centroid stay valid
+        state.m = m_n
+        state.v = v_n
+        state.generation = generation
+
+        finite_p = fitness_p[~np.isnan(fitness_p)]
+        top = int(np.argsort(ranked_p, kind="stable")[-1])
+        return {
+            "generation": generation,
+            "weights": w_b,
+            "utilities": u_p,
+            "nan_count": nan_count,
+            "best_index": top,
+            "best_sample_fitness": float(fitness_p[top]),
+            "mean_fitness": float(finite_p.mean()) if finite_p.size else float("nan"),
+            "grad_norm": float(np.linalg.norm(g_n)),
+            "step_norm": float(np.linalg.norm(delta_n)),
+        }
+
+    # -- best so far -------------------------------------------------------------------------
+
+    def update_best(self, fitness: float, params: ArrayLike) -> bool:
+        """evorobotpy's ``updateBest``: strictly greater replaces; stores a copy. True if replaced."""
+        if fitness > self.state.best_fitness:
+            self.state.best_fitness = float(fitness)
+            self.state.best_params = np.array(params, dtype=np.float64)
+            return True
+        return False
+
+    def update_best_generalisation(self, fitness: float, params: ArrayLike) -> bool:
+        """evorobotpy's ``updateBestg`` (the ``bestgS<seed>.npy`` genotype); as :meth:`update_best`."""
+        if fitness > self.state.best_gen_fitness:
+            self.state.best_gen_fitness = float(fitness)
+            self.state.best_gen_params = np.array(params, dtype=np.float64)
+            return True
+        return False

@@ -1,0 +1,251 @@
+"""evorobotpy's policy networks (``lib/evonet.cpp``) in plain Python: the readable reference.
+
+Parameters form one flat float64 vector in evorobotpy's layout (DESIGN.md section 2): with
+``bias``, one bias per hidden unit then one per output; then the connection blocks, each stored
+receiver by receiver, sender by sender. Every weighted sum is accumulated in that same order,
+starting from the bias, exactly as evorobotpy's C++ does, so that the compiled kernel
+(:mod:`evoseed.kernel`) can be held equal to this code number for number.
+
+These classes are slow (a Python loop per weight) on purpose: they are the definition the fast
+path is tested against. Use :mod:`evoseed.kernel` to evaluate genotypes in bulk.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+LOGISTIC, TANH, LINEAR = 1, 2, 3
+ACTIVATION_NAMES = {LOGISTIC: "logistic", TANH: "tanh", LINEAR: "linear"}
+CLIP_VALUE = 5.0  # evorobotpy's observation clip (clip = 1)
+
+
+def logistic(z: float) -> float:
+    return 1.0 / (1.0 + math.exp(-z))
+
+
+def evo_tanh(z: float) -> float:
+    """evorobotpy's tanh: exactly +-1 beyond |z| > 10, else (1 - e^-2z) / (1 + e^-2z)."""
+    if z > 10.0:
+        return 1.0
+    if z < -10.0:
+        return -1.0
+    e = math.exp(-2.0 * z)
+    return (1.0 - e) / (1.0 + e)
+
+
+def activate(kind: int, z: float) -> float:
+    if kind == LOGISTIC:
+        return logistic(z)
+    if kind == TANH:
+        return evo_tanh(z)
+    return z
+
+
+def weighted_sum(start: float, weights, senders) -> float:
+    """start + w0*s0 + w1*s1 + ..., accumulated left to right (evorobotpy's order)."""
+    total = start
+    for w, s in zip(weights, senders):
+        total += w * s
+    return total
+
+
+class Network:
+    """Shared interface: ``nparams``, ``set_params(flat)``, ``reset()``, ``act(obs)``.
+
+    Subclasses list their connection blocks in ``blocks`` as (name, receivers, senders,
+    xavier fan-in) tuples, in genotype order; the biases (if any) come before them.
+    """
+
+    architecture: int = -1
+
+    def __init__(self, ninputs: int, nhiddens: int, noutputs: int, bias: bool = True,
+                 afunction: int = TANH, out_type: int = TANH, clip: bool = False):
+        self.ninputs, self.nhiddens, self.noutputs = int(ninputs), int(nhiddens), int(noutputs)
+        self.bias = bool(bias)
+        self.afunction, self.out_type = int(afunction), int(out_type)
+        self.clip = bool(clip)
+        self.nbiases = (self.nhiddens + self.noutputs) if self.bias else 0
+        self.nparams = self.nbiases + sum(self._block_size(b) for b in self.blocks)
+        self.set_params(np.zeros(self.nparams))
+        self.reset()
+
+    @property
+    def blocks(self) -> list[tuple[str, int, int, int]]:
+        raise NotImplementedError
+
+    def _block_size(self, block) -> int:
+        _, receivers, senders, _ = block
+        return receivers * senders
+
+    def set_params(self, flat) -> None:
+        flat = np.asarray(flat, dtype=np.float64)
+        if flat.shape != (self.nparams,):
+            raise ValueError(f"expected {self.nparams} parameters, got shape {flat.shape}")
+        self.params = flat.copy()
+        self._unpack()
+
+    def get_params(self) -> np.ndarray:
+        return self.params.copy()
+
+    def _unpack(self) -> None:
+        """Split the flat vector into bias lists and per-block nested weight lists."""
+        p = self.params.tolist()
+        self.hidden_bias = p[: self.nhiddens] if self.bias else [0.0] * self.nhiddens
+        self.output_bias = p[self.nhiddens: self.nbiases] if self.bias else [0.0] * self.noutputs
+        pos = self.nbiases
+        self.weights = {}
+        for block in self.blocks:
+            name, receivers, senders, _ = block
+            size = self._block_size(block)
+            flat = p[pos: pos + size]
+            per_receiver = size // receivers if receivers else 0
+            self.weights[name] = [flat[r * per_receiver:(r + 1) * per_receiver] for r in range(receivers)]
+            pos += size
+
+    def reset(self) -> None:
+        """Zero the recurrent state, as evorobotpy's resetNet does at each episode start."""
+        self.hidden = [0.0] * self.nhiddens
+        self.output = [0.0] * self.noutputs
+
+    def _inputs(self, obs) -> list[float]:
+        obs = np.asarray(obs, dtype=np.float32).reshape(-1)
+        if obs.shape != (self.ninputs,):
+            raise ValueError(f"expected {self.ninputs} observations, got shape {obs.shape}")
+        if self.clip:
+            obs = np.clip(obs, np.float32(-CLIP_VALUE), np.float32(CLIP_VALUE))
+        return [float(v) for v in obs]
+
+    def act(self, obs) -> np.ndarray:
+        """One network update; returns the outputs as float32 (evorobotpy's action vector)."""
+        raise NotImplementedError
+
+    def _outputs_from(self, hidden: list[float], previous_output: list[float] | None = None) -> np.ndarray:
+        out = []
+        for k in range(self.noutputs):
+            z = weighted_sum(self.output_bias[k], self.weights["hidden->output"][k], hidden)
+            if previous_output is not None:
+                z = weighted_sum(z, self.weights["output->output"][k], previous_output)
+            out.append(activate(self.out_type, z))
+        self.output = out
+        return np.array(out, dtype=np.float32)
+
+    def xavier_init(self, rng: np.random.Generator) -> np.ndarray:
+        """evorobotpy's ``winit = 0``: biases 0, each block normal with std sqrt(2/(fan_in+fan_out))."""
+        parts = [np.zeros(self.nbiases)]
+        for block in self.blocks:
+            _, receivers, _, fan_in = block
+            std = math.sqrt(2.0 / (fan_in + receivers))
+            parts.append(rng.standard_normal(self._block_size(block)) * std)
+        return np.concatenate(parts)
+
+
+class FeedForward(Network):
+    """``architecture = 0``: inputs -> hidden (afunction) -> outputs (out_type); no hidden if nhiddens = 0."""
+
+    architecture = 0
+
+    @property
+    def blocks(self):
+        I, H, O = self.ninputs, self.nhiddens, self.noutputs
+        if H == 0:
+            return [("input->output", O, I, I)]
+        return [("input->hidden", H, I, I), ("hidden->output", O, H, H)]
+
+    def act(self, obs):
+        x = self._inputs(obs)
+        if self.nhiddens == 0:
+            out = [activate(self.out_type, weighted_sum(self.output_bias[k], self.weights["input->output"][k], x))
+                   for k in range(self.noutputs)]
+            self.output = out
+            return np.array(out, dtype=np.float32)
+        self.hidden = [activate(self.afunction, weighted_sum(self.hidden_bias[t], self.weights["input->hidden"][t], x))
+                       for t in range(self.nhiddens)]
+        return self._outputs_from(self.hidden)
+
+
+class Recurrent(Network):
+    """``architecture = 1`` (Elman): hidden units also see the previous hidden state, outputs
+    also see the previous outputs (evorobotpy's output->output block)."""
+
+    architecture = 1
+
+    @property
+    def blocks(self):
+        I, H, O = self.ninputs, self.nhiddens, self.noutputs
+        # evorobotpy adds the sender count of a neighbouring block with the same receivers to fan-in.
+        return [("input->hidden", H, I, I + H), ("hidden->hidden", H, H, H + I),
+                ("hidden->output", O, H, H + O), ("output->output", O, O, O + H)]
+
+    def act(self, obs):
+        x = self._inputs(obs)
+        previous_hidden, previous_output = self.hidden, self.output
+        hidden = []
+        for t in range(self.nhiddens):
+            z = weighted_sum(self.hidden_bias[t], self.weights["input->hidden"][t], x)
+            z = weighted_sum(z, self.weights["hidden->hidden"][t], previous_hidden)
+            hidden.append(activate(self.afunction, z))
+        self.hidden = hidden
+        return self._outputs_from(hidden, previous_output)
+
+
+class LSTM(Network):
+    """``architecture = 3``: one LSTM layer (Hochreiter and Schmidhuber 1997) as evorobotpy has it.
+
+    Per hidden unit, four gates in the order forget, input, output, cell, each with I + H weights
+    over [inputs, previous h]; forget = logistic(z + 1) (a fixed forget bias of 1), the hidden
+    biases are unused; c = forget * c_prev + cand * input; h = tanh(c) * output.
+    """
+
+    architecture = 3
+    GATES = 4
+
+    @property
+    def blocks(self):
+        I, H, O = self.ninputs, self.nhiddens, self.noutputs
+        return [("lstm", H, I + H, I + H), ("hidden->output", O, H, H)]
+
+    def _block_size(self, block):
+        name, receivers, senders, _ = block
+        return receivers * senders * (self.GATES if name == "lstm" else 1)
+
+    def reset(self):
+        super().reset()
+        self.cell = [0.0] * self.nhiddens
+
+    def act(self, obs):
+        senders = self._inputs(obs) + self.hidden
+        n = len(senders)
+        hidden, cell = [], []
+        for t in range(self.nhiddens):
+            w = self.weights["lstm"][t]
+            z = [weighted_sum(0.0, w[g * n:(g + 1) * n], senders) for g in range(self.GATES)]
+            forget = logistic(z[0] + 1.0)
+            input_gate = logistic(z[1])
+            output_gate = logistic(z[2])
+            candidate = evo_tanh(z[3])
+            c = self.cell[t] * forget + candidate * input_gate
+            cell.append(c)
+            hidden.append(evo_tanh(c) * output_gate)
+        self.cell, self.hidden = cell, hidden
+        return self._outputs_from(hidden)
+
+
+#: The one registry of architectures, by evorobotpy's ``architecture`` code.
+ARCHITECTURES: dict[int, type[Network]] = {0: FeedForward, 1: Recurrent, 3: LSTM}
+
+
+def make_network(architecture: int, ninputs: int, nhiddens: int, noutputs: int, bias=True,
+                 afunction=TANH, out_type=TANH, clip=False) -> Network:
+    if architecture not in ARCHITECTURES:
+        raise ValueError(f"architecture {architecture} is not supported (supported: {sorted(ARCHITECTURES)})")
+    return ARCHITECTURES[architecture](ninputs, nhiddens, noutputs, bias=bias, afunction=afunction,
+                                      out_type=out_type, clip=clip)
+
+
+def policy_from_config(policy_cfg, ninputs: int, noutputs: int) -> Network:
+    """Build the network a config's ``[POLICY]`` section describes, for the given task sizes."""
+    return make_network(policy_cfg.architecture, ninputs, policy_cfg.nhiddens, noutputs,
+                        bias=bool(policy_cfg.bias), afunction=policy_cfg.afunction,
+                        out_type=policy_cfg.out_type, clip=bool(policy_cfg.clip))
