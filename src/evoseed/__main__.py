@@ -1,0 +1,5 @@
+import sys
+
+from evoseed.cli import main
+
+sys.exit(main())

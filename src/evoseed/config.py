@@ -1,0 +1,421 @@
+"""Read evorobotpy's experiment .ini files ([ADAPT], [POLICY]) into frozen, validated dataclasses.
+
+evorobotpy (snolfi/evorobotpy, es.py and policy.py) reads these files with Python's configparser,
+so keys are case-insensitive, and it stops on unknown keys. evoseed reads the same files unchanged,
+with evorobotpy's defaults, and rejects what it does not implement. Every problem is a
+`ConfigError` of one line naming the file, the section, the key, the bad value and what is allowed.
+
+Each key is declared once, as one line in `AdaptConfig` or `PolicyConfig`: its field name, type
+and default, its ini spelling when that differs, and the `_Rule` of allowed values. Parsing,
+validation (also on `dataclasses.replace`), error messages and `Config.to_ini` all read those lines.
+"""
+
+import configparser
+import dataclasses
+import difflib
+import math
+import numbers
+import operator
+import os
+import re
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, ClassVar, Collection
+
+from .errors import ConfigError
+
+__all__ = ["AdaptConfig", "PolicyConfig", "Config", "load_config", "parse_config"]
+
+# Characters that str.splitlines() breaks on: escaped in messages so that each stays one line.
+_LINE_BREAKS = frozenset("\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029")
+
+
+def _oneline(text: str) -> str:
+    """`text` with its line breaks escaped (a file name or key may hold one)."""
+    if not _LINE_BREAKS.intersection(text):
+        return text
+    return "".join(c.encode("unicode_escape").decode("ascii") if c in _LINE_BREAKS else c
+                   for c in text)
+
+
+def _clip(text: str, width: int = 60) -> str:
+    """`text` cut to about `width` characters, so that a junk line does not flood a message."""
+    return text if len(text) <= width else text[:width] + "..."
+
+
+def _fail(message: str) -> ConfigError:
+    """A ConfigError whose message is guaranteed to be one line."""
+    return ConfigError(_oneline(message))
+
+
+# ---------------------------------------------------------------------------------------------
+# Rules: what one key accepts, and how to say it in an error message.
+
+
+@dataclass(frozen=True)
+class _Rule:
+    """The values one key accepts.
+
+    `ok(value)` tells the good values; `allowed` says them in words for "expected ..." messages.
+    `foreign(value)` tells values evorobotpy accepts but evoseed does not implement: those get
+    "not supported by evoseed (supported: <supported>)" instead, so users know it is not a typo.
+    """
+
+    allowed: str
+    ok: Callable[[Any], bool]
+    foreign: Callable[[Any], bool] = lambda value: False
+    supported: str = ""
+
+    def problem(self, value: Any) -> str | None:
+        """None if `value` is fine, else why not (the tail of an error message)."""
+        if self.ok(value):
+            return None
+        if self.foreign(value):
+            return f"not supported by evoseed (supported: {self.supported})"
+        return f"expected {self.allowed}"
+
+
+def _at_least(low: int) -> _Rule:
+    """An integer >= low."""
+    return _Rule(f"an integer >= {low}", lambda v: v >= low)
+
+
+def _above(low: float) -> _Rule:
+    """A finite number > low."""
+    return _Rule(f"a number > {low:g}", lambda v: math.isfinite(v) and v > low)
+
+
+def _not_below(low: float) -> _Rule:
+    """A finite number >= low."""
+    return _Rule(f"a number >= {low:g}", lambda v: math.isfinite(v) and v >= low)
+
+
+def _one_of(supported: dict[Any, str],
+            evorobotpy: Collection[Any] | Callable[[Any], bool] = ()) -> _Rule:
+    """One of the `supported` values ({value: label}); `evorobotpy` tells the values that
+    evorobotpy knows but evoseed does not implement."""
+    listing = ", ".join(f"{k} ({label})" if label else str(k) for k, label in supported.items())
+    foreign = evorobotpy if callable(evorobotpy) else (lambda v: v in evorobotpy)
+    allowed = f"one of {listing}" if len(supported) > 1 else listing
+    return _Rule(allowed, lambda v: v in supported, foreign, listing)
+
+
+_FLAG = _Rule("0 or 1", lambda v: v in (0, 1))
+
+_ENVIRONMENT = _Rule(
+    "a non-empty one-line environment name, e.g. ErDpole",
+    lambda v: bool(v) and v == v.strip() and not _LINE_BREAKS.intersection(v))
+
+# Millions of steps; evorobotpy wants an integer, we take any number that makes at least one step.
+_MAXMSTEPS = _Rule(
+    "a number > 0 (millions of steps, at least 1e-06)",
+    lambda v: (math.isfinite(v) and v > 0 and math.isfinite(v * 1e6) and round(v * 1e6) >= 1))
+
+_EVOROBOTPY_ALGOS = ("CMAES", "xNES", "sNES", "SSS", "pepg", "coevo2", "coevo2r")
+_ARCHITECTURES = {0: "feed-forward", 1: "recurrent", 3: "LSTM"}
+
+
+def _key(default: Any = dataclasses.MISSING, rule: _Rule | None = None, *, ini: str | None = None,
+         evoseed_only: bool = False) -> Any:
+    """A config field: `default`, the `rule` for its values, its spelling in the .ini file when it
+    differs from the field name, and whether it is evoseed's own key (unknown to evorobotpy)."""
+    assert rule is not None
+    return field(default=default, metadata={"rule": rule, "ini": ini, "evoseed_only": evoseed_only})
+
+
+def _ini_name(f: dataclasses.Field) -> str:
+    """How key `f` is spelled in an .ini file (and in messages)."""
+    return f.metadata["ini"] or f.name
+
+
+def _coerce(section: str, f: dataclasses.Field, value: Any) -> Any:
+    """`value` as the field's type (int, float or str); a ConfigError if it is not one."""
+    try:
+        if f.type is int:
+            return int(operator.index(value))  # int, bool, numpy integers; not floats
+        if f.type is float and isinstance(value, numbers.Real) and not isinstance(value, bool):
+            return float(value)
+        if f.type is str and isinstance(value, str):
+            return value
+    except TypeError:
+        pass
+    raise _fail(f"[{section}] {_ini_name(f)} = {value!r}: expected {f.metadata['rule'].allowed}")
+
+
+def _validate(section_config: Any) -> None:
+    """Coerce each field to its type and check it against its rule (run by __post_init__, so
+    that `dataclasses.replace` cannot build a bad config either)."""
+    section = section_config.SECTION
+    for f in fields(section_config):
+        value = _coerce(section, f, getattr(section_config, f.name))
+        object.__setattr__(section_config, f.name, value)
+        problem = f.metadata["rule"].problem(value)
+        if problem:
+            raise _fail(f"[{section}] {_ini_name(f)} = {value!r}: {problem}")
+
+
+# ---------------------------------------------------------------------------------------------
+# The sections. One line per key: name: type = _key(default, rule, ini spelling).
+
+
+@dataclass(frozen=True)
+class AdaptConfig:
+    """[ADAPT]: the evolution strategy and the run (defaults are evorobotpy's, from es.py)."""
+
+    SECTION: ClassVar[str] = "ADAPT"
+
+    environment: str = _key(rule=_ENVIRONMENT)                    # required, no default
+    maxmsteps: float = _key(1.0, _MAXMSTEPS)                      # budget in millions of steps
+    stepsize: float = _key(0.01, _above(0))                       # Adam learning rate
+    noise_std: float = _key(0.02, _above(0), ini="noiseStdDev")   # perturbation std deviation
+    pairs: int = _key(20, _at_least(1), ini="sampleSize")         # antithetic pairs a generation
+    wdecay: int = _key(0, _FLAG)                                  # weight decay
+    sameenvcond: int = _key(0, _FLAG)                             # same episode seeds for all
+    evalcenter: int = _key(1, _FLAG, ini="evalCenter")            # also evaluate the centre
+    saveeach: int = _key(60, _at_least(0))                        # minutes between saves
+    saveeachg: int = _key(0, _at_least(0))                        # save population each n gens
+    fromgeneration: int = _key(0, _at_least(0))                   # restart from generation n
+    nrobots: int = _key(1, _one_of({1: ""}, evorobotpy=lambda v: v > 1))
+    heterogeneous: int = _key(0, _one_of({0: ""}, evorobotpy={1}))
+    algo: str = _key("Salimans", _one_of({"Salimans": ""}, evorobotpy=_EVOROBOTPY_ALGOS))
+    # evoseed's own keys (evorobotpy does not know them):
+    checkpointeach: int = _key(10, _at_least(1), evoseed_only=True)   # generations a checkpoint
+    noise_mode: str = _key("auto", _one_of({"auto": "", "shared": "", "reduce": ""}),
+                           evoseed_only=True)
+    checksumeach: int = _key(10, _at_least(1), evoseed_only=True)     # generations a checksum
+
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def maxsteps_total(self) -> int:
+        """The step budget of the whole run, in steps (maxmsteps is in millions)."""
+        return round(self.maxmsteps * 1e6)
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """[POLICY]: the network and its evaluation (defaults are evorobotpy's, from policy.py)."""
+
+    SECTION: ClassVar[str] = "POLICY"
+
+    ntrials: int = _key(1, _at_least(1))                          # episodes an evaluation
+    nttrials: int = _key(0, _at_least(0))                         # episodes a post-evaluation
+    maxsteps: int = _key(1000, _at_least(1))                      # steps an episode
+    nhiddens: int = _key(50, _at_least(0))                        # hidden units
+    nhiddens2: int = _key(0, _one_of({0: ""}, evorobotpy=lambda v: v > 0))
+    nlayers: int = _key(1, _one_of({1: ""}, evorobotpy=lambda v: v > 1))
+    bias: int = _key(0, _FLAG)
+    out_type: int = _key(2, _one_of({1: "logistic", 2: "tanh", 3: "linear"},
+                                    evorobotpy={4}))              # 4 binary
+    nbins: int = _key(1, _one_of({1: ""}, evorobotpy=lambda v: v > 1))
+    afunction: int = _key(2, _one_of({1: "logistic", 2: "tanh", 3: "linear"}))
+    architecture: int = _key(0, _one_of(_ARCHITECTURES, evorobotpy={2}))  # 2 fully recurrent
+    winit: int = _key(0, _one_of({0: "xavier"}, evorobotpy={1, 2}))      # 1 normc, 2 uniform
+    action_noise: int = _key(0, _one_of({0: ""}, evorobotpy={1, 2}))
+    action_noise_range: float = _key(0.01, _not_below(0))
+    normalize: int = _key(0, _one_of({0: ""}, evorobotpy={1}))
+    clip: int = _key(0, _FLAG)                                    # clip observations to [-5, 5]
+    wrange: float = _key(1.0, _above(0))                          # uniform init range
+
+    def __post_init__(self) -> None:
+        _validate(self)
+        if self.architecture in (1, 3) and self.nhiddens < 1:
+            raise _fail(f"[POLICY] nhiddens = {self.nhiddens!r}: architecture = "
+                        f"{self.architecture} ({_ARCHITECTURES[self.architecture]}) "
+                        f"needs nhiddens >= 1")
+
+
+_SECTIONS = (AdaptConfig, PolicyConfig)
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole experiment config: [ADAPT], [POLICY] and the file it came from."""
+
+    adapt: AdaptConfig
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    path: str = "<string>"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.adapt, AdaptConfig) or not isinstance(self.policy, PolicyConfig):
+            raise TypeError("Config needs an AdaptConfig and a PolicyConfig")
+
+    def to_ini(self) -> str:
+        """This config as .ini text that `parse_config` reads back to an equal Config.
+
+        Keys use evorobotpy's spelling (noiseStdDev, sampleSize) and every evorobotpy key is
+        written; evoseed's own keys only when they differ from their defaults, so that the copy
+        of an evorobotpy-compatible config stays readable by evorobotpy.
+        """
+        lines = [f"; evoseed config, from {_oneline(self.path)}"]
+        for section_config in (self.adapt, self.policy):
+            lines += ["", f"[{section_config.SECTION}]"]
+            own = []
+            for f in fields(section_config):
+                value = getattr(section_config, f.name)
+                line = f"{_ini_name(f)} = {_format_value(value)}"
+                if not f.metadata["evoseed_only"]:
+                    lines.append(line)
+                elif value != f.default:
+                    own.append(line)
+            if own:
+                lines += ["; evoseed's own keys (evorobotpy does not know them)", *own]
+        return "\n".join(lines) + "\n"
+
+
+def _format_value(value: Any) -> str:
+    """A value as .ini text: floats exactly (repr), and as integers when whole, since evorobotpy
+    reads some float-looking keys (maxmsteps, wrange) with getint."""
+    if isinstance(value, float):
+        return str(int(value)) if value.is_integer() and abs(value) < 2.0**53 else repr(value)
+    return str(value)
+
+
+# ---------------------------------------------------------------------------------------------
+# Parsing.
+
+_INT = re.compile(r"[+-]?[0-9]+")
+_FLOAT = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+# configparser's DEFAULT section would leak its keys into [ADAPT] and [POLICY]; a name that no
+# header can spell turns it off, so a [DEFAULT] in a file is an unknown section like any other.
+_NO_DEFAULT_SECTION = "\n"
+
+
+def load_config(path: str | os.PathLike[str]) -> Config:
+    """Read and validate the .ini file at `path`; a ConfigError (one line) for any problem."""
+    name = os.fsdecode(os.fspath(path))
+    where = _oneline(name)
+    try:
+        with open(name, "rb") as file:
+            data = file.read()
+    except FileNotFoundError:
+        raise _fail(f"{where}: no such file") from None
+    except IsADirectoryError:
+        raise _fail(f"{where}: is a directory, not a config file") from None
+    except PermissionError:
+        what = "is a directory, not a config file" if os.path.isdir(name) else "permission denied"
+        raise _fail(f"{where}: {what}") from None
+    except OSError as err:
+        raise _fail(f"{where}: cannot read: {err.strerror or err}") from None
+    except ValueError as err:  # e.g. an embedded NUL byte in the name
+        raise _fail(f"{where}: cannot read: {err}") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        # evorobotpy reads with the locale's encoding; old files may carry Latin-1 comments.
+        text = data.decode("latin-1")
+    return parse_config(text, source=name)
+
+
+def parse_config(text: str, source: str = "<string>") -> Config:
+    """Parse and validate .ini `text`; `source` names it in messages and becomes `Config.path`."""
+    where = _oneline(str(source))
+    parser = configparser.ConfigParser(interpolation=None, default_section=_NO_DEFAULT_SECTION)
+    text = text.replace("\r\n", "\n").replace("\r", "\n")  # universal newlines, as for files
+    try:
+        parser.read_string(text, source=where)
+    except configparser.Error as err:
+        raise _fail(f"{where}: invalid ini syntax: {_syntax_problem(err, text)}") from None
+
+    known = [cls.SECTION for cls in _SECTIONS]
+    for section in parser.sections():
+        if section not in known:
+            raise _fail(f"{where}: unknown section [{section}] (expected [ADAPT] and [POLICY]"
+                        f"{_section_hint(section, known)})")
+    if not parser.has_section("ADAPT"):
+        raise _fail(f"{where}: missing section [ADAPT] (it must at least set environment)")
+
+    parts = []
+    for cls in _SECTIONS:
+        values = _read_section(parser, cls, where) if parser.has_section(cls.SECTION) else {}
+        try:
+            parts.append(cls(**values))
+        except ConfigError as err:  # cross-field checks
+            raise _fail(f"{where}: {err}") from None
+    adapt, policy = parts
+    return Config(adapt=adapt, policy=policy, path=str(source))
+
+
+def _read_section(parser: configparser.ConfigParser, cls: type, where: str) -> dict[str, Any]:
+    """The typed, checked values of section `cls.SECTION`, by field name."""
+    by_key = {_ini_name(f).lower(): f for f in fields(cls)}
+    values: dict[str, Any] = {}
+    for key, raw in parser.items(cls.SECTION, raw=True):
+        f = by_key.get(key)
+        if f is None:
+            raise _fail(f"{where}: {_unknown_key(cls, key)}")
+        rule = f.metadata["rule"]
+        value = _parse_value(f.type, raw)
+        problem = f"expected {rule.allowed}" if value is None else rule.problem(value)
+        if problem:
+            raise _fail(f"{where}: [{cls.SECTION}] {_ini_name(f)} = {raw!r}: {problem}")
+        values[f.name] = value
+    for f in fields(cls):
+        if f.name not in values and f.default is dataclasses.MISSING:
+            raise _fail(f"{where}: missing key [{cls.SECTION}] {_ini_name(f)} "
+                        f"(required: {f.metadata['rule'].allowed})")
+    return values
+
+
+def _parse_value(kind: type, raw: str) -> Any:
+    """`raw` (already stripped by configparser) as `kind`, or None if it does not spell one.
+
+    Stricter than int()/float(): no "1_000", "1e3" for integers, "nan" or "inf"."""
+    if kind is str:
+        return raw
+    if kind is int and _INT.fullmatch(raw):
+        try:
+            return int(raw)
+        except ValueError:  # more digits than Python converts
+            return None
+    if kind is float and _FLOAT.fullmatch(raw):
+        value = float(raw)
+        return value if math.isfinite(value) else None
+    return None
+
+
+def _unknown_key(cls: type, key: str) -> str:
+    """The message for an unknown key of section `cls`, with the closest known key if any."""
+    names = [_ini_name(f) for f in fields(cls)]
+    shown = key if key and key.isprintable() and " " not in key else repr(key)
+    message = f"unknown key [{cls.SECTION}] {_clip(shown)}"
+    for other in _SECTIONS:
+        if other is not cls and key in {_ini_name(f).lower() for f in fields(other)}:
+            message += f": it belongs in [{other.SECTION}]"
+            break
+    else:
+        close = difflib.get_close_matches(key, [n.lower() for n in names], n=1)
+        if close:
+            message += f": did you mean {names[[n.lower() for n in names].index(close[0])]}?"
+    return f"{message} (known keys: {', '.join(names)})"
+
+
+def _section_hint(section: str, known: list[str]) -> str:
+    """'; did you mean [X]?' for a misspelt section name, or ''."""
+    same = [k for k in known if k == section.strip().upper()]
+    if same:
+        return f"; did you mean [{same[0]}]? section names are case-sensitive"
+    close = difflib.get_close_matches(section.strip().upper(), known, n=1)
+    return f"; did you mean [{close[0]}]?" if close else ""
+
+
+def _syntax_problem(err: configparser.Error, text: str) -> str:
+    """One line saying what configparser did not like in `text`, and where."""
+    if isinstance(err, configparser.DuplicateOptionError):
+        return (f"line {err.lineno}: duplicate key [{err.section}] {err.option} "
+                f"(keys are case-insensitive)")
+    if isinstance(err, configparser.DuplicateSectionError):
+        return f"line {err.lineno}: duplicate section [{err.section}]"
+    lines = text.split("\n")
+    if isinstance(err, configparser.MissingSectionHeaderError):
+        line = lines[err.lineno - 1].strip()
+        return (f"line {err.lineno}: {_clip(line)!r} comes before any section header "
+                f"(expected [ADAPT] first)")
+    if isinstance(err, configparser.ParsingError) and err.errors:
+        lineno = err.errors[0][0]
+        line = lines[lineno - 1].strip()
+        more = len(err.errors) - 1
+        tail = f" (and {more} more bad line{'s' * (more > 1)})" if more else ""
+        return (f"line {lineno}: {_clip(line)!r} is not 'key = value', a [SECTION] header "
+                f"or a comment{tail}")
+    return str(err)

@@ -1,0 +1,15 @@
+"""Errors a user can fix (a bad config, a missing file, ...), as opposed to bugs.
+
+The CLI catches `EvoseedError`, prints `str(err)` as one line and exits with `err.exit_code`,
+so a message must say everything needed to fix the problem, in one line, with no traceback.
+"""
+
+
+class EvoseedError(Exception):
+    """An error the user can fix; the CLI prints str(err) as one line and exits with `exit_code`."""
+
+    exit_code = 2
+
+
+class ConfigError(EvoseedError):
+    """A config file that cannot be read or holds a bad or unsupported value."""

@@ -1,0 +1,117 @@
+"""Files in evorobotpy's names and layouts, written atomically.
+
+``bestgS<seed>.npy`` / ``bestS<seed>.npy`` / ``centroidS<seed>.npy``: float64 genotypes;
+``statS<seed>.npy``: a flat float64 vector, 6 values a generation ([steps, best fitness, best
+generalisation, mean sample fitness, centroid fitness, best sample fitness]);
+``S<seed>.fit``: evorobotpy's one-line summary. Every write goes to a temporary file in the same
+folder and is renamed over the target, so a crash never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from evoseed.errors import EvoseedError
+
+
+class GenotypeError(EvoseedError):
+    """A genotype file that is missing, not a numpy array, or of the wrong length."""
+
+
+class OutputError(EvoseedError):
+    """An output folder or file that cannot be written."""
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename (atomic on POSIX)."""
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise OutputError(f"{path.parent}: cannot write there ({err.strerror or err})") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_npy_atomic(path: str | os.PathLike, array: np.ndarray) -> None:
+    buffer = io.BytesIO()
+    np.save(buffer, np.asarray(array), allow_pickle=False)
+    write_bytes_atomic(path, buffer.getvalue())
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    write_bytes_atomic(path, text.encode())
+
+
+def ensure_output_dir(path: str | os.PathLike) -> Path:
+    """Create ``path`` if needed and check that files can be written in it."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f"{path}: cannot create the output folder ({err.strerror or err})") from None
+    if not path.is_dir():
+        raise OutputError(f"{path}: not a folder")
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise OutputError(f"{path}: the output folder is not writable")
+    return path
+
+
+def load_genotype(path: str | os.PathLike, nparams: int) -> np.ndarray:
+    """A float64 genotype of ``nparams`` values from a ``.npy`` file (evorobotpy's load unchanged)."""
+    path = Path(path)
+    if not path.is_file():
+        raise GenotypeError(f"{path}: no such genotype file")
+    try:
+        with open(path, "rb") as f:
+            magic = f.read(6)
+        if magic != b"\x93NUMPY":
+            raise GenotypeError(f"{path}: not a numpy .npy file (expected {nparams} float64 values saved with numpy.save)")
+        genotype = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as err:
+        raise GenotypeError(f"{path}: unreadable .npy file ({str(err).splitlines()[0][:80]})") from None
+    if genotype.dtype.kind not in "fiu":
+        raise GenotypeError(f"{path}: holds {genotype.dtype} values; expected {nparams} float64 values")
+    genotype = np.asarray(genotype, dtype=np.float64).reshape(-1) if genotype.ndim <= 1 else genotype
+    if genotype.ndim != 1 or genotype.shape[0] != nparams:
+        raise GenotypeError(f"{path}: genotype has shape {genotype.shape} ({genotype.size} values); "
+                            f"the config's network needs {nparams} parameters")
+    if not np.all(np.isfinite(genotype)):
+        raise GenotypeError(f"{path}: genotype holds NaN or infinite values")
+    return genotype
+
+
+STAT_COLUMNS = ("steps", "best_fitness", "best_generalisation", "mean_sample_fitness",
+                "centroid_fitness", "best_sample_fitness")
+
+
+def load_stats(path: str | os.PathLike) -> np.ndarray:
+    """A ``statS<seed>.npy`` file as a (generations, 6) array."""
+    stats = np.load(path, allow_pickle=False)
+    if stats.ndim != 1 or stats.size % 6:
+        raise EvoseedError(f"{path}: not a statS file (expected a flat vector of 6 values a generation, "
+                           f"got shape {stats.shape})")
+    return stats.reshape(-1, 6)
+
+
+def fit_line(seed: int, generation: int, steps: int, best_fitness: float, best_gen_fitness: float,
+             centroid_fitness: float, best_sample: float, mean_fitness: float, centroid: np.ndarray,
+             runtime: float) -> str:
+    """evorobotpy's ``S<seed>.fit`` summary line."""
+    return ("Seed %d gen %d eval %d bestfit %.2f bestgfit %.2f centroid %.2f bestsam %.2f avg %.2f "
+            "weightsize %.2f runtime %.2f\n" % (seed, generation, steps, best_fitness, best_gen_fitness,
+                                                centroid_fitness, best_sample, mean_fitness,
+                                                float(np.average(np.absolute(centroid))), runtime))
