@@ -157,6 +157,10 @@ def test_noise_streams_and_key_validation():
     a = keyed_rng(5, NOISE, 1, 2).standard_normal(4)
     b = keyed_rng(5, EPISODES, 1, 2).standard_normal(4)
     assert not np.array_equal(a, b)
+    assert not np.array_equal(perturbation(5, 1, 2, 4), b)
+    # the documented definition: Philox keyed by (seed, NOISE, generation), counter from the pair
+    key = np.random.SeedSequence([5, NOISE, 1]).generate_state(2, np.uint64)
+    a = np.random.Generator(np.random.Philox(key=key, counter=[0, 2, 0, 0])).standard_normal(4)
     np.testing.assert_array_equal(perturbation(5, 1, 2, 4), a)
     # a prefix of a longer draw: the vector does not depend on nparams beyond its length
     np.testing.assert_array_equal(perturbation(5, 1, 2, 10)[:4], a)
@@ -166,6 +170,14 @@ def test_noise_streams_and_key_validation():
         keyed_rng(1.5, NOISE)
     with pytest.raises(TypeError):
         keyed_rng(1, NOISE, True)
+
+
+def test_perturbation_source_equals_perturbation():
+    from evoseed.es.noise import PerturbationSource
+
+    source = PerturbationSource(7, 33)
+    for g, b in [(1, 0), (1, 5), (3, 0), (1, 0), (2, 2**20)]:
+        np.testing.assert_array_equal(source.pair(g, b), perturbation(7, g, b, 33))
 
 
 def test_candidates_are_rows_of_ask():

@@ -42,6 +42,19 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--seed", type=_nonnegative_int, default=1, help="seed of the test episodes (default 1)")
     test.add_argument("--json", action="store_true", help="end with one JSON line of the results")
 
+    train = commands.add_parser("train", help="run the evolution strategy (evorobotpy's es.py)")
+    train.add_argument("-f", "--config", required=True, help="the .ini file (evorobotpy format)")
+    train.add_argument("-s", "--seed", type=_nonnegative_int, default=1, help="run seed (default 1)")
+    train.add_argument("-n", "--replications", type=_positive_int, default=1,
+                       help="number of seeds to run one after the other: seed, seed+1, ... (default 1)")
+    train.add_argument("-w", "--workers", type=_positive_int, default=None,
+                       help="start this many MPI processes with the installed mpiexec "
+                            "(or launch evoseed itself with mpiexec -n N / srun)")
+    train.add_argument("-d", "--outdir", default=".", help="output folder (default: the current folder)")
+    train.add_argument("--maxmsteps", type=float, default=None,
+                       help="override the config's [ADAPT] maxmsteps (millions of steps)")
+    train.add_argument("-q", "--quiet", action="store_true", help="no per-generation lines")
+
     bench = commands.add_parser("bench", help="measure speed (figures quoted in README.md)")
     bench.add_argument("what", choices=["rollout"], help="rollout: kernel steps/s on one core")
     bench.add_argument("--json", action="store_true", help="end with one JSON line of the results")
@@ -56,6 +69,8 @@ def main(argv: list[str] | None = None) -> int:
 
             test_genotype(args.config, args.genotype, episodes=args.episodes, seed=args.seed,
                           as_json=args.json)
+        elif args.command == "train":
+            return _train(args, argv if argv is not None else sys.argv[1:])
         elif args.command == "bench":
             from evoseed.bench import run_bench
 
@@ -67,6 +82,48 @@ def main(argv: list[str] | None = None) -> int:
         print("evoseed: interrupted", file=sys.stderr)
         return 130
     return 0
+
+
+def _train(args, argv: list[str]) -> int:
+    from evoseed.parallel import launched_by_mpi
+    from evoseed.train import train
+
+    if args.workers is not None and args.workers > 1:
+        if launched_by_mpi():
+            raise EvoseedError("-w: evoseed is already running under an MPI launcher; use either -w N or mpiexec -n N")
+        return _launch_workers(args, argv)
+    train(args.config, seed=args.seed, replications=args.replications, outdir=args.outdir, quiet=args.quiet,
+          maxmsteps=args.maxmsteps)
+    return 0
+
+
+def _launch_workers(args, argv: list[str]) -> int:
+    """Re-run this same command under ``mpiexec -n N`` (config checked here first, once)."""
+    import subprocess
+
+    from evoseed.config import load_config
+    from evoseed.io.files import ensure_output_dir
+    from evoseed.task import Task
+    from evoseed.train import find_mpiexec
+
+    from evoseed.train import override_budget
+
+    Task(override_budget(load_config(args.config), args.maxmsteps))
+    ensure_output_dir(args.outdir)
+    child_argv = []
+    skip = False
+    for i, a in enumerate(argv):
+        if skip:
+            skip = False
+            continue
+        if a in ("-w", "--workers"):
+            skip = True
+            continue
+        if a.startswith("--workers=") or (a.startswith("-w") and a[2:].isdigit()):
+            continue
+        child_argv.append(a)
+    command = [find_mpiexec(), "-n", str(args.workers), sys.executable, "-m", "evoseed", *child_argv]
+    return subprocess.run(command).returncode
 
 
 if __name__ == "__main__":

@@ -46,7 +46,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .adam import adam_step
-from .noise import perturbation, perturbations
+from .noise import PerturbationSource
 from .shaping import centered_ranks, pair_weights
 
 __all__ = ["ESState", "OpenAIES", "INITIAL_BEST", "WEIGHT_DECAY"]
@@ -157,6 +157,16 @@ class OpenAIES:
         self.seed = int(seed)
         self.nparams = centroid.shape[0]
         self.state = ESState.initial(centroid)
+        self._noise = PerturbationSource(self.seed, self.nparams)
+        # eps_b drawn by candidates() this generation, kept for tell() within a memory budget
+        self._eps_cache: dict[tuple[int, int], np.ndarray] = {}
+
+    #: at most this many bytes of perturbations are kept between candidates() and tell()
+    EPS_CACHE_BYTES = 64 * 2**20
+
+    def _eps(self, generation: int, pair: int) -> np.ndarray:
+        cached = self._eps_cache.pop((generation, pair), None)
+        return cached if cached is not None else self._noise.pair(generation, pair)
 
     @property
     def popsize(self) -> int:
@@ -180,7 +190,13 @@ class OpenAIES:
         """
         ids = self._check_pairs(pair_ids)
         c_n = self.state.centroid
-        eps_bn = perturbations(self.seed, self.state.generation + 1, ids, self.nparams)
+        generation = self.state.generation + 1
+        eps_bn = np.empty((len(ids), self.nparams))
+        for row, b in enumerate(ids):
+            eps_bn[row] = self._eps(generation, b)
+        self._eps_cache = {}
+        if eps_bn.nbytes <= self.EPS_CACHE_BYTES:
+            self._eps_cache = {(generation, b): eps_bn[row] for row, b in enumerate(ids)}
         step_bn = self.noise_std * eps_bn
         x_kn = np.empty((2 * len(ids), self.nparams), dtype=np.float64)
         x_kn[0::2] = c_n + step_bn
@@ -196,7 +212,7 @@ class OpenAIES:
         index = int(index)
         if not 0 <= index < self.popsize:
             raise ValueError(f"candidate index must be in [0, {self.popsize}), got {index}")
-        eps_n = perturbation(self.seed, self.state.generation + 1, index // 2, self.nparams)
+        eps_n = self._noise.pair(self.state.generation + 1, index // 2)
         if index % 2 == 0:
             return self.state.centroid + self.noise_std * eps_n
         return self.state.centroid - self.noise_std * eps_n
@@ -264,8 +280,9 @@ class OpenAIES:
         # Regenerate eps_b pair by pair: fixed sequential order, O(n) memory.
         g_n = np.zeros(n, dtype=np.float64)
         for b in range(B):
-            g_n += w_b[b] * perturbation(self.seed, generation, b, n)
+            g_n += w_b[b] * self._eps(generation, b)
         g_n /= 2 * B
+        self._eps_cache = {}
 
         if self.wdecay:
             d_n = -g_n + WEIGHT_DECAY * c_n

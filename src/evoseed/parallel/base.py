@@ -1,0 +1,53 @@
+"""The one interface the training loop sees, whether it runs serially or over MPI.
+
+As pycma's ``EvalParallel2`` keeps the process pool away from the optimiser, this keeps MPI away
+from the algorithm: the loop asks for ``rank``/``size``, gathers float64 vectors, compares
+checksums, and ends the job on failure. Only :mod:`evoseed.parallel.mpi` imports mpi4py.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, Sequence
+
+import numpy as np
+
+
+class Communicator(Protocol):
+    rank: int
+    size: int
+
+    def allgather_vectors(self, local: np.ndarray, counts: Sequence[int]) -> np.ndarray:
+        """Concatenate every rank's float64 vector in rank order (rank r sends counts[r] values)."""
+
+    def allgather_object(self, value):
+        """Every rank's picklable value, in rank order (small things: messages, checksums)."""
+
+    def abort(self, message: str, code: int = 1) -> None:
+        """Print ``message`` and end the whole job now, every rank, with exit status ``code``."""
+
+    def barrier(self) -> None: ...
+
+
+class SerialCommunicator:
+    """One process, no MPI: the same interface, trivially."""
+
+    rank = 0
+    size = 1
+    name = "serial"
+
+    def allgather_vectors(self, local, counts):
+        local = np.ascontiguousarray(local, dtype=np.float64)
+        assert local.shape == (counts[0],), (local.shape, counts)
+        return local.copy()
+
+    def allgather_object(self, value):
+        return [value]
+
+    def abort(self, message, code=1):
+        import sys
+
+        print(message, file=sys.stderr, flush=True)
+        raise SystemExit(code)
+
+    def barrier(self):
+        pass

@@ -1,0 +1,41 @@
+"""The MPI communicator (mpi4py); the only module of evoseed that imports mpi4py."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+
+class MPICommunicator:
+    """``MPI.COMM_WORLD`` behind :class:`evoseed.parallel.base.Communicator`."""
+
+    name = "mpi"
+
+    def __init__(self):
+        from mpi4py import MPI
+
+        self._MPI = MPI
+        self.comm = MPI.COMM_WORLD
+        self.rank = self.comm.Get_rank()
+        self.size = self.comm.Get_size()
+
+    def allgather_vectors(self, local, counts):
+        local = np.ascontiguousarray(local, dtype=np.float64)
+        counts = np.asarray(counts, dtype=np.int64)
+        assert local.shape == (counts[self.rank],), (local.shape, counts, self.rank)
+        displacements = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        out = np.empty(int(counts.sum()), dtype=np.float64)
+        self.comm.Allgatherv(local, [out, counts.tolist(), displacements.tolist(), self._MPI.DOUBLE])
+        return out
+
+    def allgather_object(self, value):
+        return self.comm.allgather(value)
+
+    def abort(self, message, code=1):
+        print(message, file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        self.comm.Abort(code)
+
+    def barrier(self):
+        self.comm.Barrier()

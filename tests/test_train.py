@@ -1,0 +1,158 @@
+"""``evoseed train``: evorobotpy's files, bit-for-bit the same for any number of workers."""
+
+import filecmp
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from evoseed.config import load_config
+from evoseed.es import OpenAIES, noise
+from evoseed.io.files import load_stats
+from evoseed.parallel import SerialCommunicator
+from evoseed.task import Task, episode_states
+from evoseed.train import train
+
+SMALL = """[ADAPT]
+environment = ErDpole
+maxmsteps = {maxmsteps}
+sampleSize = {pairs}
+sameenvcond = {same}
+stepsize = 0.01
+noiseStdDev = 0.02
+wdecay = {wdecay}
+checksumeach = 2
+[POLICY]
+ntrials = 3
+nttrials = 7
+maxsteps = 1000
+nhiddens = 10
+bias = 1
+out_type = 2
+architecture = 3
+afunction = 3
+"""
+
+FILES = ["statS{s}.npy", "centroidS{s}.npy", "bestgS{s}.npy", "bestS{s}.npy"]
+
+
+def small_config(tmp_path, maxmsteps=0.06, pairs=7, same=1, wdecay=0, name="small.ini"):
+    path = tmp_path / name
+    path.write_text(SMALL.format(maxmsteps=maxmsteps, pairs=pairs, same=same, wdecay=wdecay))
+    return path
+
+
+def cli(*args, env=None, timeout=300):
+    return subprocess.run([sys.executable, "-m", "evoseed", *map(str, args)], capture_output=True, text=True,
+                          env=env, timeout=timeout)
+
+
+@pytest.mark.parametrize("same,wdecay", [(1, 0), (0, 1)])
+def test_files_identical_for_1_2_3_workers(tmp_path, same, wdecay):
+    config = small_config(tmp_path, same=same, wdecay=wdecay)  # 7 pairs: not a multiple of 2 or 3
+    for w in (1, 2, 3):
+        proc = cli("train", "-f", config, "-s", 5, "-d", tmp_path / f"w{w}", "-w", w, "-q")
+        assert proc.returncode == 0, proc.stderr
+    for name in FILES:
+        f = name.format(s=5)
+        assert filecmp.cmp(tmp_path / "w1" / f, tmp_path / "w2" / f, shallow=False), f
+        assert filecmp.cmp(tmp_path / "w1" / f, tmp_path / "w3" / f, shallow=False), f
+    stats = load_stats(tmp_path / "w1" / "statS5.npy")
+    assert len(stats) > 5
+
+
+def test_mpiexec_launch_matches_serial(tmp_path):
+    from evoseed.train import find_mpiexec
+
+    config = small_config(tmp_path, maxmsteps=0.03)
+    assert cli("train", "-f", config, "-d", tmp_path / "a", "-q").returncode == 0
+    proc = subprocess.run([find_mpiexec(), "-n", "2", sys.executable, "-m", "evoseed", "train", "-f", str(config),
+                           "-d", str(tmp_path / "b"), "-q"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    for name in FILES:
+        assert filecmp.cmp(tmp_path / "a" / name.format(s=1), tmp_path / "b" / name.format(s=1), shallow=False)
+
+
+def test_outputs_follow_evorobotpy_layout(tmp_path):
+    config = small_config(tmp_path)
+    lines = []
+    summaries = train(str(config), seed=2, replications=2, outdir=str(tmp_path / "out"), out=lines.append)
+    out = tmp_path / "out"
+    for seed in (2, 3):
+        for name in FILES:
+            assert (out / name.format(s=seed)).is_file()
+        assert (out / f"S{seed}.fit").read_text().startswith(f"Seed {seed} gen ")
+        stats = load_stats(out / f"statS{seed}.npy")
+        steps, best, bestg, mean, centroid, bestsam = stats.T
+        assert np.all(np.diff(steps) > 0) and steps[-1] >= 60_000 and steps[-2] < 60_000
+        assert np.all(np.diff(best) >= 0) and np.all(np.diff(bestg) >= 0)
+        assert np.all(bestsam >= mean) and np.all(best >= bestsam) and np.all(best >= centroid)
+        assert np.load(out / f"bestS{seed}.npy").shape == (541,)
+        assert np.isclose(np.load(out / f"bestgS{seed}.npy").shape[0], 541)
+    assert (out / "small.ini").read_text() == config.read_text()
+    assert [s.seed for s in summaries] == [2, 3]
+    assert any(line.startswith("gen ") and "Msteps/s" in line for line in lines)
+
+
+def test_first_generation_equals_hand_computation(tmp_path):
+    """One generation recomputed from the keys alone, without the evaluator or the schedule."""
+    config_path = small_config(tmp_path, maxmsteps=1e-6, pairs=4)  # the budget ends after one generation
+    train(str(config_path), seed=9, outdir=str(tmp_path / "out"), comm=SerialCommunicator(), quiet=True)
+    config = load_config(config_path)
+    task = Task(config)
+    es = OpenAIES(task.initial_params(9), pairs=4, noise_std=0.02, stepsize=0.01, seed=9)
+    states = episode_states(9, noise.EPISODES, 1, episodes=3)
+    returns, steps = task.batch(es.ask(), states)
+    fitness = returns.mean(axis=1)
+    c_returns, c_steps = task.episodes(es.state.centroid, states)
+    x_gen = es.generalisation_candidate(fitness, c_returns.mean())
+    g_returns, g_steps = task.episodes(x_gen, episode_states(9, noise.GENERALISATION, episodes=7))
+    es.tell(fitness, centroid_fitness=c_returns.mean())
+    stats = load_stats(tmp_path / "out" / "statS9.npy")
+    assert stats.shape == (1, 6)
+    expected = [steps.sum() + c_steps.sum() + g_steps.sum(), max(fitness.max(), c_returns.mean()),
+                g_returns.mean(), fitness.mean(), c_returns.mean(), fitness.max()]
+    np.testing.assert_array_equal(stats[0], expected)
+    np.testing.assert_array_equal(np.load(tmp_path / "out" / "centroidS9.npy"), es.state.centroid)
+    np.testing.assert_array_equal(np.load(tmp_path / "out" / "bestgS9.npy"), x_gen)
+
+
+def test_failing_rank_ends_the_job_with_its_message(tmp_path):
+    import os
+
+    config = small_config(tmp_path, maxmsteps=1.0)
+    env = dict(os.environ, EVOSEED_FAULT="1:3:raise")
+    start = time.monotonic()
+    proc = cli("train", "-f", config, "-d", tmp_path / "out", "-w", 2, "-q", env=env, timeout=120)
+    assert proc.returncode != 0
+    assert time.monotonic() - start < 60
+    assert "rank 1" in proc.stderr and "injected fault" in proc.stderr
+
+
+def test_divergent_rank_is_caught_by_checksum(tmp_path):
+    import os
+
+    config = small_config(tmp_path, maxmsteps=1.0)
+    env = dict(os.environ, EVOSEED_FAULT="1:3:diverge")
+    proc = cli("train", "-f", config, "-d", tmp_path / "out", "-w", 2, "-q", env=env, timeout=120)
+    assert proc.returncode != 0
+    assert "checksum differs across ranks at generation 4" in proc.stderr
+
+
+def test_bad_config_under_mpi_gives_one_clean_line(tmp_path):
+    config = tmp_path / "bad.ini"
+    config.write_text(SMALL.format(maxmsteps=0.01, pairs=0, same=1, wdecay=0))
+    proc = cli("train", "-f", config, "-d", tmp_path / "out", "-w", 2)
+    assert proc.returncode == 2
+    assert "sampleSize" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_unwritable_output_folder(tmp_path):
+    config = small_config(tmp_path)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = cli("train", "-f", config, "-d", blocker / "sub")
+    assert proc.returncode == 2 and "cannot create the output folder" in proc.stderr
