@@ -158,9 +158,11 @@ def test_noise_streams_and_key_validation():
     b = keyed_rng(5, EPISODES, 1, 2).standard_normal(4)
     assert not np.array_equal(a, b)
     assert not np.array_equal(perturbation(5, 1, 2, 4), b)
-    # the documented definition: Philox keyed by (seed, NOISE, generation), counter from the pair
+    # the documented definition: the Philox stream keyed by (seed, NOISE, generation), from counter pair
+    from evoseed.es import philox
+
     key = np.random.SeedSequence([5, NOISE, 1]).generate_state(2, np.uint64)
-    a = np.random.Generator(np.random.Philox(key=key, counter=[0, 2, 0, 0])).standard_normal(4)
+    a = philox.normals((int(key[0]), int(key[1])), 2, 4)
     np.testing.assert_array_equal(perturbation(5, 1, 2, 4), a)
     # a prefix of a longer draw: the vector does not depend on nparams beyond its length
     np.testing.assert_array_equal(perturbation(5, 1, 2, 10)[:4], a)

@@ -32,6 +32,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from evoseed.es import philox
+
 __all__ = ["NOISE", "EPISODES", "GENERALISATION", "TEST", "INIT", "keyed_rng", "perturbation", "perturbations", "PerturbationSource"]
 
 NOISE = 0
@@ -67,52 +69,53 @@ def keyed_rng(seed: int, stream: int, *indices: int) -> np.random.Generator:
 
 @lru_cache(maxsize=64)
 def _generation_key(seed: int, generation: int) -> tuple[int, int]:
-    """The 128-bit Philox key of one generation's perturbations, hashed by SeedSequence."""
+    """The 128-bit Philox key of one generation's perturbations, hashed by SeedSequence.
+
+    Pair b then reads the stream from counter (0, b, 0, 0), i.e. from b * 2**64: disjoint blocks.
+    """
     words = np.random.SeedSequence([seed, NOISE, generation]).generate_state(2, np.uint64)
     return int(words[0]), int(words[1])
-
-
-def _pair_counter(pair: int) -> np.ndarray:
-    """Pair b reads the Philox stream from counter b * 2**64: disjoint blocks for every pair."""
-    return np.array([0, pair, 0, 0], dtype=np.uint64)
 
 
 def perturbation(seed: int, generation: int, pair: int, nparams: int) -> np.ndarray:
     """eps ~ N(0, I) of antithetic pair ``pair`` in generation ``generation``: shape (nparams,), float64.
 
-    Philox (counter-based) keyed by SeedSequence([seed, NOISE, generation]), its counter started at
-    ``pair * 2**64``: a pure function of the three keys, rebuilt alone by any rank.
+    The normals (:mod:`evoseed.es.philox`) of the Philox stream keyed by
+    SeedSequence([seed, NOISE, generation]), its counter started at ``pair * 2**64``: a pure
+    function of the three keys, rebuilt alone by any rank.
     """
     seed, generation, pair = _check_key("seed", seed), _check_key("generation", generation), _check_key("pair", pair)
     nparams = _check_key("nparams", nparams)
-    bits = np.random.Philox(key=np.array(_generation_key(seed, generation), dtype=np.uint64),
-                            counter=_pair_counter(pair))
-    return np.random.Generator(bits).standard_normal(nparams)
+    return philox.normals(_generation_key(seed, generation), pair, nparams)
 
 
 class PerturbationSource:
-    """The same numbers as :func:`perturbation`, from one reusable Philox re-keyed per pair.
+    """The perturbations of one run (the numbers of :func:`perturbation`), drawn in compiled code.
 
-    Setting the state of an existing generator costs about 1.5 us where building one costs about
-    9 us; every rank rebuilds every perturbation of every generation, so this is on the hot path.
+    ``weighted_sum`` forms sum_b w_b eps_b while drawing, without storing the eps: the gradient
+    of the ES at O(n) memory, whatever the population.
     """
 
     def __init__(self, seed: int, nparams: int):
         self.seed = _check_key("seed", seed)
         self.nparams = _check_key("nparams", nparams)
-        self._bits = np.random.Philox(0)
-        self._rng = np.random.Generator(self._bits)
-        self._template = self._bits.state
+        self._buffer = np.empty(philox._buffer_words(self.nparams), dtype=np.uint64)
 
     def pair(self, generation: int, pair: int) -> np.ndarray:
         key = _generation_key(self.seed, generation)
-        state = self._template
-        state["state"] = {"counter": _pair_counter(pair), "key": np.array(key, dtype=np.uint64)}
-        state["buffer_pos"] = 4  # an empty buffer, as in a fresh generator
-        state["has_uint32"] = 0
-        state["uinteger"] = 0
-        self._bits.state = state
-        return self._rng.standard_normal(self.nparams)
+        out = np.empty(self.nparams)
+        philox.fill_normals(np.uint64(key[0]), np.uint64(key[1]), np.uint64(pair), out, self._buffer,
+                            philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
+        return out
+
+    def weighted_sum(self, generation: int, pairs: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """sum_j weights[j] * eps_{pairs[j]}, accumulated element-wise in the order of ``pairs``."""
+        key = _generation_key(self.seed, generation)
+        out = np.zeros(self.nparams)
+        philox.accumulate_weighted_normals(np.uint64(key[0]), np.uint64(key[1]), np.asarray(pairs, dtype=np.int64),
+                                           np.asarray(weights, dtype=np.float64), out, self._buffer,
+                                           philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
+        return out
 
 
 def perturbations(seed: int, generation: int, pairs: Sequence[int], nparams: int) -> np.ndarray:

@@ -158,15 +158,6 @@ class OpenAIES:
         self.nparams = centroid.shape[0]
         self.state = ESState.initial(centroid)
         self._noise = PerturbationSource(self.seed, self.nparams)
-        # eps_b drawn by candidates() this generation, kept for tell() within a memory budget
-        self._eps_cache: dict[tuple[int, int], np.ndarray] = {}
-
-    #: at most this many bytes of perturbations are kept between candidates() and tell()
-    EPS_CACHE_BYTES = 64 * 2**20
-
-    def _eps(self, generation: int, pair: int) -> np.ndarray:
-        cached = self._eps_cache.pop((generation, pair), None)
-        return cached if cached is not None else self._noise.pair(generation, pair)
 
     @property
     def popsize(self) -> int:
@@ -193,10 +184,7 @@ class OpenAIES:
         generation = self.state.generation + 1
         eps_bn = np.empty((len(ids), self.nparams))
         for row, b in enumerate(ids):
-            eps_bn[row] = self._eps(generation, b)
-        self._eps_cache = {}
-        if eps_bn.nbytes <= self.EPS_CACHE_BYTES:
-            self._eps_cache = {(generation, b): eps_bn[row] for row, b in enumerate(ids)}
+            eps_bn[row] = self._noise.pair(generation, b)
         step_bn = self.noise_std * eps_bn
         x_kn = np.empty((2 * len(ids), self.nparams), dtype=np.float64)
         x_kn[0::2] = c_n + step_bn
@@ -277,12 +265,10 @@ class OpenAIES:
         u_p = centered_ranks(ranked_p)
         w_b = pair_weights(u_p)
 
-        # Regenerate eps_b pair by pair: fixed sequential order, O(n) memory.
-        g_n = np.zeros(n, dtype=np.float64)
-        for b in range(B):
-            g_n += w_b[b] * self._eps(generation, b)
+        # Regenerate eps_b pair by pair, g += w_b * eps_b element-wise in pair order (compiled,
+        # O(n) memory): the same sum whatever BLAS, threads or ranks do.
+        g_n = self._noise.weighted_sum(generation, np.arange(B), w_b)
         g_n /= 2 * B
-        self._eps_cache = {}
 
         if self.wdecay:
             d_n = -g_n + WEIGHT_DECAY * c_n

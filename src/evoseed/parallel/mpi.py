@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 
@@ -35,6 +36,9 @@ class MPICommunicator:
     def abort(self, message, code=1):
         print(message, file=sys.stderr, flush=True)
         sys.stdout.flush()
+        # Give the launcher's output forwarding a moment to pass the message on before
+        # MPI_Abort tears every process down (Hydra can otherwise drop it).
+        time.sleep(0.5)
         self.comm.Abort(code)
 
     def barrier(self):
