@@ -2,3 +2,15 @@
 shared random seeds, compatible with evorobotpy's configs and files."""
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # Imported on first use, so that `import evoseed` stays light (no numba compilation).
+    if name in ("OpenAIES", "ESState"):
+        from evoseed import es
+
+        return getattr(es, name)
+    raise AttributeError(f"module 'evoseed' has no attribute {name!r}")
+
+
+__all__ = ["OpenAIES", "ESState", "__version__"]
