@@ -102,3 +102,17 @@ def test_batch_equals_single_and_shares_states():
 def test_kernel_refuses_wrong_input_size():
     with pytest.raises(ValueError, match="inputs"):
         DoublePoleKernel(build(NETWORKS[0], ninputs=6))
+
+
+def test_items_equal_batch():
+    rng = np.random.default_rng(13)
+    net = build(NETWORKS[0])
+    kernel = DoublePoleKernel(net, max_steps=400)
+    params_kn = np.array([net.xavier_init(rng) * 2 for _ in range(5)])
+    states = physics.sample_initial_states(rng, 4)
+    r_ke, s_ke = kernel.batch(params_kn, states)
+    genotype = np.array([4, 0, 2, 2, 1, 3])
+    state = np.array([0, 3, 1, 2, 2, 0])
+    r, s = kernel.items(params_kn, states, genotype, state)
+    np.testing.assert_array_equal(r, r_ke[genotype, state])
+    np.testing.assert_array_equal(s, s_ke[genotype, state])

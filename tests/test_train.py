@@ -24,6 +24,7 @@ stepsize = 0.01
 noiseStdDev = 0.02
 wdecay = {wdecay}
 checksumeach = 2
+noise_mode = {mode}
 [POLICY]
 ntrials = 3
 nttrials = 7
@@ -38,9 +39,9 @@ afunction = 3
 FILES = ["statS{s}.npy", "centroidS{s}.npy", "bestgS{s}.npy", "bestS{s}.npy"]
 
 
-def small_config(tmp_path, maxmsteps=0.06, pairs=7, same=1, wdecay=0, name="small.ini"):
+def small_config(tmp_path, maxmsteps=0.06, pairs=7, same=1, wdecay=0, name="small.ini", mode="shared"):
     path = tmp_path / name
-    path.write_text(SMALL.format(maxmsteps=maxmsteps, pairs=pairs, same=same, wdecay=wdecay))
+    path.write_text(SMALL.format(maxmsteps=maxmsteps, pairs=pairs, same=same, wdecay=wdecay, mode=mode))
     return path
 
 
@@ -49,9 +50,9 @@ def cli(*args, env=None, timeout=300):
                           env=env, timeout=timeout)
 
 
-@pytest.mark.parametrize("same,wdecay", [(1, 0), (0, 1)])
-def test_files_identical_for_1_2_3_workers(tmp_path, same, wdecay):
-    config = small_config(tmp_path, same=same, wdecay=wdecay)  # 7 pairs: not a multiple of 2 or 3
+@pytest.mark.parametrize("same,wdecay,mode", [(1, 0, "shared"), (0, 1, "shared"), (1, 0, "reduce"), (0, 0, "reduce")])
+def test_files_identical_for_1_2_3_workers(tmp_path, same, wdecay, mode):
+    config = small_config(tmp_path, same=same, wdecay=wdecay, mode=mode)  # 7 pairs: not a multiple of 2 or 3
     for w in (1, 2, 3):
         proc = cli("train", "-f", config, "-s", 5, "-d", tmp_path / f"w{w}", "-w", w, "-q")
         assert proc.returncode == 0, proc.stderr
@@ -143,7 +144,7 @@ def test_divergent_rank_is_caught_by_checksum(tmp_path):
 
 def test_bad_config_under_mpi_gives_one_clean_line(tmp_path):
     config = tmp_path / "bad.ini"
-    config.write_text(SMALL.format(maxmsteps=0.01, pairs=0, same=1, wdecay=0))
+    config.write_text(SMALL.format(maxmsteps=0.01, pairs=0, same=1, wdecay=0, mode="auto"))
     proc = cli("train", "-f", config, "-d", tmp_path / "out", "-w", 2)
     assert proc.returncode == 2
     assert "sampleSize" in proc.stderr and "Traceback" not in proc.stderr
@@ -156,3 +157,23 @@ def test_unwritable_output_folder(tmp_path):
     blocker.write_text("x")
     proc = cli("train", "-f", config, "-d", blocker / "sub")
     assert proc.returncode == 2 and "cannot create the output folder" in proc.stderr
+
+
+def test_reduce_mode_matches_shared_mode_to_quantisation(tmp_path):
+    """The reduce mode's exact integer sum differs from the float sum by rounding only (2**-40 a term)."""
+    out = {}
+    for mode in ("shared", "reduce"):
+        config = small_config(tmp_path, maxmsteps=1e-6, pairs=6, mode=mode, name=f"{mode}.ini")
+        train(str(config), seed=4, outdir=str(tmp_path / mode), comm=SerialCommunicator(), quiet=True)
+        out[mode] = np.load(tmp_path / mode / "centroidS4.npy")
+    assert not np.array_equal(out["shared"], out["reduce"])
+    np.testing.assert_allclose(out["reduce"], out["shared"], rtol=0, atol=1e-9)
+
+
+def test_oversubscribed_four_ranks_complete_identically(tmp_path):
+    config = small_config(tmp_path, maxmsteps=0.03)
+    for w in (1, 4):
+        proc = cli("train", "-f", config, "-d", tmp_path / f"w{w}", "-w", w, "-q")
+        assert proc.returncode == 0, proc.stderr
+    for name in FILES:
+        assert filecmp.cmp(tmp_path / "w1" / name.format(s=1), tmp_path / "w4" / name.format(s=1), shallow=False)

@@ -61,8 +61,94 @@ def bench_rollout(episodes: int = 100, repeats: int = 5, python_seconds: float =
     }
 
 
-def run_bench(what: str, as_json: bool = False, out=print) -> dict:
-    if what == "rollout":
+def _read_log(path: Path) -> dict[str, np.ndarray]:
+    data = np.genfromtxt(path, delimiter=",", names=True)
+    return {name: np.atleast_1d(data[name]) for name in data.dtype.names}
+
+
+def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: int = 1, cores: int | None = None) -> dict:
+    """Whole ``evoseed train`` runs at several rank counts, one after the other, in this session.
+
+    For each: wall time, speedup and efficiency against 1 rank, per-generation time split on rank 0
+    (evaluation, waiting for the slowest rank, communication, noise, update), idle share of the
+    early, middle and late thirds of the run, and bytes sent per generation per rank, next to what
+    a design that broadcasts the parameter vector every generation would send. Rank counts above
+    the core count are oversubscribed: reported, not judged.
+    """
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    from evoseed.config import load_config
+    from evoseed.schedule import SPLITS, split_episodes
+    from evoseed.task import Task
+
+    cfg = load_config(config)
+    task = Task(cfg)
+    cores = cores or os.cpu_count() or 1
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        warm = [sys.executable, "-m", "evoseed", "train", "-f", config, "-d", f"{tmp}/warm", "--maxmsteps", "0.01", "-q"]
+        subprocess.run(warm, check=True)  # numba caches loaded/compiled outside the timings
+        for n in ranks:
+            outdir = Path(tmp) / f"w{n}"
+            command = [sys.executable, "-m", "evoseed", "train", "-f", config, "-s", str(seed), "-d", str(outdir),
+                       "--maxmsteps", str(maxmsteps), "-w", str(n), "-q"]
+            start = time.perf_counter()
+            subprocess.run(command, check=True)
+            wall = time.perf_counter() - start
+            log = _read_log(outdir / f"S{seed}.csv")
+            stats = (outdir / f"statS{seed}.npy").read_bytes()
+            gens = len(log["generation"])
+            thirds = np.array_split(np.arange(gens), 3)
+            shares = SPLITS["episodes"](cfg.adapt.pairs, cfg.policy.ntrials, n)
+            gen_blocks = split_episodes(cfg.policy.nttrials, n)
+            sent_values = np.mean([s.size + 2 + len(b) + 2 for s, b in zip(shares, gen_blocks)])
+            rows.append({
+                "ranks": n, "oversubscribed": n > cores, "wall_s": wall, "generations": gens,
+                "steps": int(log["steps"][-1]),
+                "per_generation_ms": {k: 1e3 * float(log[f"{k}_s"].mean())
+                                      for k in ("evaluate", "wait", "comm", "noise", "update")},
+                "generation_ms": 1e3 * float(log["seconds"].mean()),
+                "idle_share_thirds": [float(np.average(log["idle_share"][t], weights=log["seconds"][t])) for t in thirds],
+                "idle_share": float(np.average(log["idle_share"], weights=log["seconds"])),
+                "bytes_sent_per_generation_per_rank": 8 * sent_values,
+                "broadcast_design_bytes_per_generation_per_worker": 8 * task.nparams + 8 * (2 * cfg.adapt.pairs) / n,
+                "_stats": stats,
+            })
+    base = rows[0]["wall_s"] if rows and rows[0]["ranks"] == 1 else None
+    identical = all(r["_stats"] == rows[0]["_stats"] for r in rows)
+    for r in rows:
+        r.pop("_stats")
+        if base is not None:
+            r["speedup"] = base / r["wall_s"]
+            r["efficiency"] = base / r["wall_s"] / min(r["ranks"], cores) if r["ranks"] <= cores else None
+    return {"config": config, "maxmsteps": maxmsteps, "cores": cores, "runs": rows, "identical_stats": identical}
+
+
+def _print_train(result: dict, out) -> None:
+    out(f"evoseed train {result['config']} to {result['maxmsteps']} M steps, {result['cores']} cores; "
+        f"statS identical for all rank counts: {result['identical_stats']}")
+    out("ranks  wall s  speedup  effic.  gen ms | eval   wait   comm  noise update (ms/gen) | idle early/mid/late  "
+        "| bytes/gen/rank  (broadcast design)")
+    for r in result["runs"]:
+        t = r["per_generation_ms"]
+        eff = "   -  " if r.get("efficiency") is None else f"{r['efficiency']:6.3f}"
+        note = " (oversubscribed)" if r["oversubscribed"] else ""
+        idle = "/".join(f"{100 * x:4.1f}%" for x in r["idle_share_thirds"])
+        out(f"{r['ranks']:5d} {r['wall_s']:7.1f} {r.get('speedup', float('nan')):8.3f} {eff} {r['generation_ms']:7.1f} | "
+            f"{t['evaluate']:6.1f} {t['wait']:6.1f} {t['comm']:6.2f} {t['noise']:6.2f} {t['update']:6.2f}        | "
+            f"{idle}  | {r['bytes_sent_per_generation_per_rank']:10.0f}  ({r['broadcast_design_bytes_per_generation_per_worker']:.0f}){note}")
+
+
+def run_bench(what: str, as_json: bool = False, out=print, config: str | None = None, ranks=(1, 2, 4, 8),
+              maxmsteps: float = 20.0) -> dict:
+    if what == "train":
+        result = bench_train(config or str(Path(__file__).resolve().parents[2] / "configs" / "ErDpole.ini"),
+                             ranks=ranks, maxmsteps=maxmsteps)
+        _print_train(result, out)
+    elif what == "rollout":
         result = bench_rollout()
         out(f"kernel (LSTM 3-10-1 + ErDpole, one core): {result['kernel_steps_per_s'] / 1e6:.2f} M steps/s "
             f"(median {result['kernel_steps_per_s_median'] / 1e6:.2f}) over {result['kernel_steps_timed']} steps")

@@ -56,7 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("-q", "--quiet", action="store_true", help="no per-generation lines")
 
     bench = commands.add_parser("bench", help="measure speed (figures quoted in README.md)")
-    bench.add_argument("what", choices=["rollout"], help="rollout: kernel steps/s on one core")
+    bench.add_argument("what", choices=["rollout", "train"],
+                       help="rollout: kernel steps/s on one core; train: whole runs at several rank counts")
+    bench.add_argument("-f", "--config", default=None, help="train: the config (default configs/ErDpole.ini)")
+    bench.add_argument("--ranks", default="1,2,4,8", help="train: rank counts, comma-separated (default 1,2,4,8)")
+    bench.add_argument("--maxmsteps", type=float, default=20.0, help="train: budget of each run (default 20)")
     bench.add_argument("--json", action="store_true", help="end with one JSON line of the results")
     return parser
 
@@ -74,7 +78,11 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "bench":
             from evoseed.bench import run_bench
 
-            run_bench(args.what, as_json=args.json)
+            try:
+                ranks = tuple(int(r) for r in args.ranks.split(","))
+            except ValueError:
+                raise EvoseedError(f"--ranks {args.ranks!r}: expected comma-separated integers, e.g. 1,2,4") from None
+            run_bench(args.what, as_json=args.json, config=args.config, ranks=ranks, maxmsteps=args.maxmsteps)
     except EvoseedError as err:
         print(f"evoseed: error: {err}", file=sys.stderr)
         return err.exit_code

@@ -1,9 +1,10 @@
 """One generation's evaluations, shared out over the ranks and gathered back in order.
 
 Turns (centroid, pair ids, episode keys) into fitness values via the kernel. Each rank evaluates
-its share (:mod:`evoseed.schedule`) of the 2B candidates *and* of the centroid's and the
-generalisation test's episodes; one collective per phase moves the numbers. The initial states
-of episodes are pure functions of keys (DESIGN.md section 4):
+its share (:mod:`evoseed.schedule`) of the episodes of the 2B candidates *and* of the centroid,
+then of the generalisation test; one collective per phase moves the numbers (with each rank's
+compute time, so the waiting can be told apart from the communication). The initial states of
+episodes are pure functions of keys (DESIGN.md section 4):
 
 - ``sameenvcond = 1``: every candidate and the centroid of generation g meet the states keyed
   (seed, EPISODES, g);
@@ -19,9 +20,19 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from evoseed.es import noise
-from evoseed.schedule import split_episodes, split_generation
+from evoseed.es import noise, philox
+from evoseed.schedule import SPLITS, split_episodes
 from evoseed.task import Task, episode_states
+
+
+@dataclass
+class PhaseTimes:
+    """Seconds one rank spent in a phase: its own work, waiting for the slowest, moving data."""
+
+    noise: float = 0.0
+    evaluate: float = 0.0
+    wait: float = 0.0
+    comm: float = 0.0
 
 
 @dataclass
@@ -29,13 +40,41 @@ class SampleResults:
     fitness: np.ndarray  # (2B,), candidate order [+eps_0, -eps_0, +eps_1, ...]
     centroid_fitness: float
     steps: int
-    timings: dict = field(default_factory=dict)
+    times: PhaseTimes = field(default_factory=PhaseTimes)
+    rank_compute: np.ndarray | None = None  # (size,) seconds of work per rank
+
+
+def _split_wait(exchange: float, compute_r: np.ndarray, rank: int) -> tuple[float, float]:
+    """(wait, comm): time in the collective spent waiting for the slowest rank, and the rest."""
+    wait = float(compute_r.max() - compute_r[rank])
+    return wait, max(exchange - wait, 0.0)
+
+
+#: ``noise_mode = auto`` picks ``reduce`` from this many parameters on (a property of the
+#: config, never of the number of ranks, so that the run stays the same for any number of ranks).
+REDUCE_FROM_NPARAMS = 20_000
+#: candidates are built and evaluated in chunks of at most this many bytes of parameters
+CANDIDATE_BYTES = 128 * 2**20
+
+
+def resolve_noise_mode(mode: str, nparams: int) -> str:
+    """``shared``: every rank rebuilds every perturbation (the classic shared-seed strategy);
+    ``reduce``: each rank sums its own pairs' weighted noise, one exact integer Allreduce
+    combines the sums. ``auto``: ``reduce`` for large networks."""
+    if mode == "auto":
+        return "reduce" if nparams >= REDUCE_FROM_NPARAMS else "shared"
+    return mode
 
 
 class GenerationEvaluator:
-    """Evaluates the samples, the centroid and the generalisation test of a run on this rank."""
+    """Evaluates the samples, the centroid and the generalisation test of a run on this rank.
 
-    def __init__(self, task: Task, seed: int, comm):
+    ``noise_mode`` ``shared`` shares out single episodes (:func:`~evoseed.schedule.split_by_episodes`,
+    the best balance; every rank builds every candidate); ``reduce`` shares out whole pairs, so a
+    rank builds, evaluates and sums the noise of its own pairs only.
+    """
+
+    def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared"):
         config = task.config
         self.task = task
         self.seed = seed
@@ -44,63 +83,110 @@ class GenerationEvaluator:
         self.ntrials = config.policy.ntrials
         self.nttrials = config.policy.nttrials
         self.same_conditions = bool(config.adapt.sameenvcond)
-        self.shares = split_generation(self.pairs, self.ntrials, self.ntrials, comm.size)
+        self.noise_mode = noise_mode
+        self.shares = SPLITS["pairs" if noise_mode == "reduce" else "episodes"](self.pairs, self.ntrials, comm.size)
         self.mine = self.shares[comm.rank]
-        self.sample_counts = [s.result_count() + 1 for s in self.shares]  # + 1: the rank's step count
+        self.sample_counts = [s.size + 2 for s in self.shares]  # + steps, + compute seconds
+        # row of each genotype index (candidate c, centroid 2B) in this rank's parameter table
+        self._row = np.full(2 * self.pairs + 1, -1, dtype=np.int64)
+        for j, b in enumerate(self.mine.pairs):
+            self._row[2 * b], self._row[2 * b + 1] = 2 * j, 2 * j + 1
+        self._row[2 * self.pairs] = 2 * len(self.mine.pairs)
+        self._item_rows = self._row[self.mine.item_genotype]
+        assert np.all(self._item_rows >= 0)
+        # chunks of own pairs whose candidates fit in CANDIDATE_BYTES, and the items of each chunk
+        per_chunk = max(1, CANDIDATE_BYTES // (2 * 8 * task.nparams))
+        npairs = len(self.mine.pairs)
+        self._chunks = []
+        for start in range(0, npairs, per_chunk):
+            stop = min(start + per_chunk, npairs)
+            items = np.flatnonzero((self._item_rows >= 2 * start) & (self._item_rows < 2 * stop))
+            self._chunks.append((self.mine.pairs[start:stop], items, self._item_rows[items] - 2 * start))
+        self._centroid_items = np.flatnonzero(self._item_rows == 2 * npairs)
+        self.last_noise_sum_times = (0.0, 0.0)
         self.gen_blocks = split_episodes(self.nttrials, comm.size)
-        self.gen_counts = [len(b) + 1 for b in self.gen_blocks]
+        self.gen_counts = [len(b) + 2 for b in self.gen_blocks]
         self.gen_states = episode_states(seed, noise.GENERALISATION, episodes=self.nttrials)
 
-    def _candidate_states(self, generation: int):
+    def _state_table(self, generation: int) -> tuple[np.ndarray, np.ndarray]:
+        """Initial states this rank needs and, per item, the row of its state."""
+        E = self.ntrials
+        centroid_states = episode_states(self.seed, noise.EPISODES, generation, episodes=E)
         if self.same_conditions:
-            return episode_states(self.seed, noise.EPISODES, generation, episodes=self.ntrials)
-        return np.stack([episode_states(self.seed, noise.EPISODES, generation, int(b), sign, episodes=self.ntrials)
-                         for b in self.mine.pairs for sign in (0, 1)])
+            return centroid_states, self.mine.item_episode
+        own = [episode_states(self.seed, noise.EPISODES, generation, int(b), sign, episodes=E)
+               for b in self.mine.pairs for sign in (0, 1)]
+        table = np.concatenate(own + [centroid_states])
+        return table, self._item_rows * E + self.mine.item_episode
 
     def samples_and_centroid(self, es) -> SampleResults:
         """Fitness of all 2B candidates and of the centroid of the generation about to run."""
         generation = es.state.generation + 1
         t0 = time.perf_counter()
-        candidates_kn = es.candidates(self.mine.pairs)
-        t1 = time.perf_counter()
-        returns_ke, steps_ke = self.task.batch(candidates_kn, self._candidate_states(generation))
-        centroid_states = episode_states(self.seed, noise.EPISODES, generation, episodes=self.ntrials)
-        c_returns, c_steps = self.task.episodes(es.state.centroid, centroid_states[self.mine.centroid_episodes])
-        local = np.concatenate([returns_ke.mean(axis=1), c_returns, [steps_ke.sum() + c_steps.sum()]])
+        table, item_state = self._state_table(generation)
+        returns = np.empty(self.mine.size)
+        steps = np.empty(self.mine.size, dtype=np.int64)
+        building = 0.0
+        for pairs, items, rows in self._chunks:
+            tb = time.perf_counter()
+            params_kn = es.candidates(pairs)
+            building += time.perf_counter() - tb
+            returns[items], steps[items] = self.task.items(params_kn, table, rows, item_state[items])
+        c_items = self._centroid_items
+        returns[c_items], steps[c_items] = self.task.items(es.state.centroid[None, :], table,
+                                                           np.zeros(len(c_items), dtype=np.int64), item_state[c_items])
         t2 = time.perf_counter()
+        t1 = t0 + building
+        local = np.concatenate([returns, [steps.sum(), t2 - t0]])
         gathered = self.comm.allgather_vectors(local, self.sample_counts)
         t3 = time.perf_counter()
 
-        fitness = np.empty(2 * self.pairs)
-        centroid_returns = np.empty(self.ntrials)
-        steps = 0
+        returns_ce = np.empty((2 * self.pairs + 1, self.ntrials))
+        compute_r = np.empty(self.comm.size)
+        steps_total = 0
         offset = 0
-        for share in self.shares:
-            k = 2 * len(share.pairs)
-            fitness[0::2][share.pairs] = gathered[offset:offset + k:2]
-            fitness[1::2][share.pairs] = gathered[offset + 1:offset + k:2]
-            offset += k
-            centroid_returns[share.centroid_episodes] = gathered[offset:offset + len(share.centroid_episodes)]
-            offset += len(share.centroid_episodes)
-            steps += int(gathered[offset])
-            offset += 1
-        timings = {"noise": t1 - t0, "evaluate": t2 - t1, "exchange": t3 - t2}
-        return SampleResults(fitness, float(centroid_returns.mean()), steps, timings)
+        for r, share in enumerate(self.shares):
+            returns_ce[share.item_genotype, share.item_episode] = gathered[offset:offset + share.size]
+            steps_total += int(gathered[offset + share.size])
+            compute_r[r] = gathered[offset + share.size + 1]
+            offset += share.size + 2
+        fitness = returns_ce[:-1].mean(axis=1)
+        wait, comm = _split_wait(t3 - t2, compute_r, self.comm.rank)
+        times = PhaseTimes(noise=t1 - t0, evaluate=t2 - t1, wait=wait, comm=comm)
+        return SampleResults(fitness, float(returns_ce[-1].mean()), steps_total, times, compute_r)
 
-    def generalisation(self, params_n: np.ndarray) -> tuple[float, int, float]:
-        """(mean return, steps, seconds spent exchanging) of the generalisation test of ``params_n``."""
+    def noise_sum(self, es):
+        """The ``noise_sum`` for :meth:`OpenAIES.tell` in ``reduce`` mode (None in ``shared`` mode)."""
+        if self.noise_mode != "reduce":
+            return None
+        pairs = self.mine.pairs
+
+        def reduced(generation: int, w_b: np.ndarray) -> np.ndarray:
+            t0 = time.perf_counter()
+            local = es._noise.quantized_sum(generation, pairs, w_b[pairs])
+            t1 = time.perf_counter()
+            total = self.comm.allreduce_sum_int64(local)
+            self.last_noise_sum_times = (t1 - t0, time.perf_counter() - t1)
+            return total.astype(np.float64) / float(2**philox.QUANTUM_BITS)
+
+        return reduced
+
+    def generalisation(self, params_n: np.ndarray) -> tuple[float, int, PhaseTimes, np.ndarray]:
+        """(mean return, steps, times, per-rank compute seconds) of the generalisation test of ``params_n``."""
         block = self.gen_blocks[self.comm.rank]
-        t_start = time.perf_counter()
-        returns, steps = self.task.episodes(params_n, self.gen_states[block])
         t0 = time.perf_counter()
-        self.gen_evaluate_seconds = t0 - t_start
-        gathered = self.comm.allgather_vectors(np.concatenate([returns, [steps.sum()]]), self.gen_counts)
-        exchange = time.perf_counter() - t0
+        returns, steps = self.task.episodes(params_n, self.gen_states[block])
+        t1 = time.perf_counter()
+        gathered = self.comm.allgather_vectors(np.concatenate([returns, [steps.sum(), t1 - t0]]), self.gen_counts)
+        t2 = time.perf_counter()
         all_returns = np.empty(self.nttrials)
+        compute_r = np.empty(self.comm.size)
         total_steps = 0
         offset = 0
-        for b in self.gen_blocks:
+        for r, b in enumerate(self.gen_blocks):
             all_returns[b] = gathered[offset:offset + len(b)]
             total_steps += int(gathered[offset + len(b)])
-            offset += len(b) + 1
-        return float(all_returns.mean()), total_steps, exchange
+            compute_r[r] = gathered[offset + len(b) + 1]
+            offset += len(b) + 2
+        wait, comm = _split_wait(t2 - t1, compute_r, self.comm.rank)
+        return float(all_returns.mean()), total_steps, PhaseTimes(evaluate=t1 - t0, wait=wait, comm=comm), compute_r

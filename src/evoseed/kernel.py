@@ -250,6 +250,26 @@ def rollout_batch(constants, obs_index, obs_scale, spec, params_kn, initial_stat
                          max_steps, returns_ke[k], steps_ke[k])
 
 
+@njit(cache=True, error_model="numpy")
+def rollout_items(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_genotype, item_state,
+                  max_steps, returns_out, steps_out):
+    """Evaluate work items: item i runs genotype ``item_genotype[i]`` from state ``item_state[i]``.
+
+    The finest grain of work a rank can be given (one episode), so a schedule can spread every
+    candidate's episodes over the ranks.
+    """
+    one = np.empty((1, 6))
+    ret = np.empty(1)
+    st = np.empty(1, dtype=np.int64)
+    for i in range(item_genotype.shape[0]):
+        for j in range(6):
+            one[0, j] = states_s6[item_state[i], j]
+        rollout_episodes(constants, obs_index, obs_scale, spec, params_kn[item_genotype[i]], one, max_steps,
+                         ret, st)
+        returns_out[i] = ret[0]
+        steps_out[i] = st[0]
+
+
 class DoublePoleKernel:
     """Typed front door to the compiled rollouts for one network shape and pole variant."""
 
@@ -276,6 +296,25 @@ class DoublePoleKernel:
         steps = np.empty(states.shape[0], dtype=np.int64)
         rollout_episodes(self.constants, self.obs_index, self.obs_scale, self.spec, params_n, states,
                          self.max_steps, returns, steps)
+        return returns, steps
+
+    def items(self, params_kn: np.ndarray, states_s6: np.ndarray, item_genotype: np.ndarray,
+              item_state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Returns and steps of single episodes: genotype row ``item_genotype[i]`` from state row
+        ``item_state[i]``, for every item i."""
+        params_kn = np.ascontiguousarray(params_kn, dtype=np.float64)
+        states_s6 = np.ascontiguousarray(states_s6, dtype=np.float64)
+        item_genotype = np.ascontiguousarray(item_genotype, dtype=np.int64)
+        item_state = np.ascontiguousarray(item_state, dtype=np.int64)
+        assert params_kn.ndim == 2 and params_kn.shape[1] == self.nparams, (params_kn.shape, self.nparams)
+        assert item_genotype.shape == item_state.shape
+        if item_genotype.size:
+            assert 0 <= item_genotype.min() and item_genotype.max() < params_kn.shape[0]
+            assert 0 <= item_state.min() and item_state.max() < states_s6.shape[0]
+        returns = np.empty(item_genotype.shape[0])
+        steps = np.empty(item_genotype.shape[0], dtype=np.int64)
+        rollout_items(self.constants, self.obs_index, self.obs_scale, self.spec, params_kn, states_s6,
+                      item_genotype, item_state, self.max_steps, returns, steps)
         return returns, steps
 
     def batch(self, params_kn: np.ndarray, initial_states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

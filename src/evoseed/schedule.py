@@ -1,10 +1,16 @@
-"""Which rank evaluates what: a static split that every rank computes alike.
+"""Which rank evaluates what: static splits that every rank computes alike.
 
-The split only decides *where* a number is computed, never *what* it is: each candidate's fitness
-and each episode's return depend on keys alone (:mod:`evoseed.es.noise`), so the run is the same
-for any number of ranks. Pairs are dealt round-robin (pair b to rank b mod size); the centroid's
-episodes then go one by one to the rank with the least work so far, so rank 0 does no more than the
-others.
+A split only decides *where* a number is computed, never *what* it is: each episode's return
+depends on keys alone (:mod:`evoseed.es.noise`), so the run is the same for any number of ranks.
+The unit of work is one episode of one genotype (an *item*); genotype index ``c < 2B`` is
+candidate c (pair c // 2, sign c % 2), ``c = 2B`` the centroid.
+
+- :func:`split_by_episodes` (the default): items dealt round-robin, episodes rotated. Every rank
+  gets about E / size episodes of *every* candidate, with alternating initial states, so neither a
+  long-lived candidate nor a hard initial state lands on one rank alone. Every rank builds every
+  candidate (cheap for small networks).
+- :func:`split_by_pairs`: pair b goes whole to rank b mod size, the centroid's episodes one by one
+  to the least-loaded rank. A rank builds only its own candidates: the split for large networks.
 """
 
 from __future__ import annotations
@@ -15,27 +21,59 @@ import numpy as np
 
 
 @dataclass(frozen=True)
-class RankShare:
-    pairs: np.ndarray  # pair indices b, ascending
-    centroid_episodes: np.ndarray  # episode indices of the centroid evaluation, ascending
+class Share:
+    """One rank's work in the sample phase of a generation."""
 
-    def result_count(self) -> int:
-        """Values this rank contributes: one fitness per candidate, one return per centroid episode."""
-        return 2 * len(self.pairs) + len(self.centroid_episodes)
+    item_genotype: np.ndarray  # (M,) genotype index: candidate c < 2B, or 2B for the centroid
+    item_episode: np.ndarray  # (M,) episode index e < E
+    pairs: np.ndarray  # pairs whose candidates this rank builds, ascending
+
+    @property
+    def size(self) -> int:
+        return int(self.item_genotype.shape[0])
 
 
-def split_generation(pairs: int, episodes_per_candidate: int, centroid_episodes: int, size: int) -> list[RankShare]:
-    """The per-rank shares of one generation's samples and centroid episodes."""
-    pair_sets = [np.arange(r, pairs, size) for r in range(size)]
-    load = [2 * len(p) * episodes_per_candidate for p in pair_sets]
-    episodes: list[list[int]] = [[] for _ in range(size)]
-    for e in range(centroid_episodes):
-        r = int(np.argmin(load))  # ties: the lowest rank
-        episodes[r].append(e)
-        load[r] += 1
-    return [RankShare(pair_sets[r], np.array(episodes[r], dtype=np.int64)) for r in range(size)]
+def _share(items: list[tuple[int, int]], pairs, nonempty_pairs: bool = False) -> Share:
+    g = np.array([c for c, _ in items], dtype=np.int64)
+    e = np.array([ep for _, ep in items], dtype=np.int64)
+    return Share(g, e, np.asarray(sorted(pairs), dtype=np.int64))
+
+
+def split_by_episodes(pairs: int, episodes: int, size: int) -> list[Share]:
+    """Items dealt round-robin in the order candidate by candidate, each candidate's episodes
+    rotated by its index (c, c + 1, ..., mod E): item counts differ by at most one, and each
+    rank sees different episodes of consecutive candidates (with E = 10, 2 ranks: rank
+    (c + e) mod 2)."""
+    per_rank: list[list[tuple[int, int]]] = [[] for _ in range(size)]
+    k = 0
+    for c in range(2 * pairs + 1):
+        for j in range(episodes):
+            per_rank[k % size].append((c, (j + c) % episodes))
+            k += 1
+    shares = []
+    for items in per_rank:
+        built = {c // 2 for c, _ in items if c < 2 * pairs}
+        shares.append(_share(items, built))
+    return shares
+
+
+def split_by_pairs(pairs: int, episodes: int, size: int) -> list[Share]:
+    """Pair b (both candidates, all episodes) to rank b mod size; centroid episodes to the least loaded."""
+    per_rank: list[list[tuple[int, int]]] = [[] for _ in range(size)]
+    built: list[set[int]] = [set() for _ in range(size)]
+    for b in range(pairs):
+        r = b % size
+        built[r].add(b)
+        per_rank[r].extend((c, e) for c in (2 * b, 2 * b + 1) for e in range(episodes))
+    for e in range(episodes):
+        r = int(np.argmin([len(items) for items in per_rank]))  # ties: the lowest rank
+        per_rank[r].append((2 * pairs, e))
+    return [_share(items, b) for items, b in zip(per_rank, built)]
+
+
+SPLITS = {"episodes": split_by_episodes, "pairs": split_by_pairs}
 
 
 def split_episodes(episodes: int, size: int) -> list[np.ndarray]:
-    """Contiguous, near-equal blocks of episode indices, one per rank."""
+    """Contiguous, near-equal blocks of episode indices, one per rank (the generalisation test)."""
     return np.array_split(np.arange(episodes), size)

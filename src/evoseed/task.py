@@ -59,6 +59,10 @@ class Task:
         """Per-episode (returns, steps) of K genotypes, shapes (K, E)."""
         return self.kernel.batch(params_kn, states)
 
+    def items(self, params_kn: np.ndarray, states_s6: np.ndarray, item_genotype, item_state):
+        """Per-item (returns, steps): one episode of genotype row g from state row s per item."""
+        return self.kernel.items(params_kn, states_s6, item_genotype, item_state)
+
     def initial_params(self, seed: int) -> np.ndarray:
         """The initial centroid: evorobotpy's Xavier initialisation, keyed by the run seed."""
         return self.network.xavier_init(noise.keyed_rng(seed, noise.INIT))

@@ -20,7 +20,7 @@ import numpy as np
 from evoseed.config import Config, load_config
 from evoseed.errors import EvoseedError
 from evoseed.es import OpenAIES
-from evoseed.evaluate import GenerationEvaluator
+from evoseed.evaluate import GenerationEvaluator, PhaseTimes, resolve_noise_mode
 from evoseed.io.files import ensure_output_dir, fit_line, save_npy_atomic, write_bytes_atomic, write_text_atomic
 from evoseed.task import Task
 
@@ -90,12 +90,14 @@ class Run:
         a = config.adapt
         self.es = OpenAIES(self.task.initial_params(seed), pairs=a.pairs, noise_std=a.noise_std,
                            stepsize=a.stepsize, wdecay=bool(a.wdecay), seed=seed)
-        self.evaluator = GenerationEvaluator(self.task, seed, comm)
+        self.noise_mode = resolve_noise_mode(a.noise_mode, self.task.nparams)
+        self.evaluator = GenerationEvaluator(self.task, seed, comm, self.noise_mode)
         self.max_steps = a.maxsteps_total
         self.stats: list[list[float]] = []
         self.last = {}
         self.fault = FaultInjection.from_environment()
         self.total_timings: dict[str, float] = {}
+        self.log_rows: list[list[float]] = []
 
     # -- the loop ------------------------------------------------------------------------------
 
@@ -106,13 +108,14 @@ class Run:
             self.fault.maybe_strike(self.comm.rank, state)
         samples = self.evaluator.samples_and_centroid(es)
         state.steps += samples.steps
-        gen_fit, gen_exchange = None, 0.0
+        gen_fit, gen_times, gen_compute = None, PhaseTimes(), np.zeros(self.comm.size)
         if self.evaluator.nttrials > 0:
             x_gen = es.generalisation_candidate(samples.fitness, samples.centroid_fitness)
-            gen_fit, gen_steps, gen_exchange = self.evaluator.generalisation(x_gen)
+            gen_fit, gen_steps, gen_times, gen_compute = self.evaluator.generalisation(x_gen)
             state.steps += gen_steps
         t_update = time.perf_counter()
-        info = es.tell(samples.fitness, centroid_fitness=samples.centroid_fitness)
+        info = es.tell(samples.fitness, centroid_fitness=samples.centroid_fitness,
+                       noise_sum=self.evaluator.noise_sum(es))
         if gen_fit is not None:
             es.update_best_generalisation(gen_fit, x_gen)
         if state.generation % self.config.adapt.checksumeach == 0:
@@ -120,11 +123,21 @@ class Run:
         seconds = time.perf_counter() - start
         self.stats.append([state.steps, state.best_fitness, state.best_gen_fitness, info["mean_fitness"],
                            samples.centroid_fitness, info["best_sample_fitness"]])
-        timings = dict(samples.timings, exchange=samples.timings["exchange"] + gen_exchange,
-                       generalisation=self.evaluator.gen_evaluate_seconds if gen_fit is not None else 0.0,
-                       update=time.perf_counter() - t_update)
+        t = samples.times
+        reduce_noise, reduce_comm = self.evaluator.last_noise_sum_times
+        timings = {"noise": t.noise + reduce_noise, "evaluate": t.evaluate + gen_times.evaluate,
+                   "wait": t.wait + gen_times.wait, "comm": t.comm + gen_times.comm + reduce_comm,
+                   "update": time.perf_counter() - t_update - reduce_noise - reduce_comm}
+        # idle share: rank-seconds spent waiting for the slowest rank, over all rank-seconds of work phases
+        busiest = samples.rank_compute.max() + gen_compute.max()
+        idle = (samples.rank_compute.max() - samples.rank_compute).sum() + (gen_compute.max() - gen_compute).sum()
+        idle_share = float(idle / (self.comm.size * busiest)) if busiest > 0 else 0.0
         self.last = dict(info, centroid_fitness=samples.centroid_fitness, seconds=seconds,
-                         gen_fitness=gen_fit, **timings)
+                         gen_fitness=gen_fit, idle_share=idle_share, **timings)
+        self.log_rows.append([state.generation, state.steps, state.best_fitness, state.best_gen_fitness,
+                              info["mean_fitness"], samples.centroid_fitness, info["best_sample_fitness"],
+                              seconds, timings["noise"], timings["evaluate"], timings["wait"], timings["comm"],
+                              timings["update"], idle_share, info["nan_count"]])
         for k, v in timings.items():
             self.total_timings[k] = self.total_timings.get(k, 0.0) + v
         return self.last
@@ -145,7 +158,7 @@ class Run:
         a = self.config.adapt
         if self.is_root and not self.quiet:
             self.out(f"seed {self.seed}: {self.task.name}, {self.task.nparams} parameters, {a.pairs} pairs, "
-                     f"budget {self.max_steps} steps, {self.comm.size} rank(s)")
+                     f"budget {self.max_steps} steps, {self.comm.size} rank(s), noise mode {self.noise_mode}")
         while self.es.state.steps < self.max_steps:
             before = self.es.state.steps
             info = self.generation()
@@ -184,10 +197,26 @@ class Run:
             save_npy_atomic(d / f"bestgS{seed}.npy", s.best_gen_params)
         save_npy_atomic(d / f"centroidS{seed}.npy", s.centroid)
         save_npy_atomic(d / f"statS{seed}.npy", np.asarray(self.stats, dtype=np.float64).reshape(-1))
+        write_text_atomic(d / f"S{seed}.csv", log_csv(self.log_rows))
         last = self.stats[-1] if self.stats else [0.0] * 6
         write_text_atomic(d / f"S{seed}.fit", fit_line(seed, s.generation, s.steps, s.best_fitness,
                                                         s.best_gen_fitness, last[4], last[5], last[3],
                                                         s.centroid, runtime))
+
+
+LOG_COLUMNS = ("generation", "steps", "best_fitness", "best_generalisation", "mean_sample_fitness",
+               "centroid_fitness", "best_sample_fitness", "seconds", "noise_s", "evaluate_s", "wait_s", "comm_s",
+               "update_s", "idle_share", "nan_fitness")
+
+
+def log_csv(rows: list[list[float]]) -> str:
+    """The per-generation log (``S<seed>.csv``, rank 0's view of the times) as CSV text."""
+    lines = [",".join(LOG_COLUMNS)]
+    for row in rows:
+        gen, steps, *rest = row
+        lines.append(",".join([str(int(gen)), str(int(steps))] + [repr(float(v)) for v in rest[:-1]]
+                              + [str(int(rest[-1]))]))
+    return "\n".join(lines) + "\n"
 
 
 def copy_config(config: Config, outdir: Path) -> None:

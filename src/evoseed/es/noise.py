@@ -117,6 +117,17 @@ class PerturbationSource:
                                            philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
         return out
 
+    def quantized_sum(self, generation: int, pairs: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """sum_j round(weights[j] * eps_{pairs[j]} * 2**QUANTUM_BITS) as int64: exact, so partial
+        sums from any split of the pairs add up to the same integers."""
+        key = _generation_key(self.seed, generation)
+        out = np.zeros(self.nparams, dtype=np.int64)
+        philox.accumulate_quantized_normals(np.uint64(key[0]), np.uint64(key[1]), np.asarray(pairs, dtype=np.int64),
+                                            np.asarray(weights, dtype=np.float64), out, self._buffer,
+                                            float(2**philox.QUANTUM_BITS), philox.ZIG_K, philox.ZIG_W,
+                                            philox.ZIG_F, philox.ZIG_R)
+        return out
+
 
 def perturbations(seed: int, generation: int, pairs: Sequence[int], nparams: int) -> np.ndarray:
     """The perturbations of the listed pairs stacked in the order given: shape (len(pairs), nparams)."""

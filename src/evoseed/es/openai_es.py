@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import hashlib
 import numbers
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -233,7 +233,8 @@ class OpenAIES:
             return self.state.centroid.copy()
         return self.candidate(top)
 
-    def tell(self, fitness: ArrayLike, centroid_fitness: float | None = None) -> dict[str, Any]:
+    def tell(self, fitness: ArrayLike, centroid_fitness: float | None = None,
+             noise_sum: Callable[[int, np.ndarray], np.ndarray] | None = None) -> dict[str, Any]:
         """Finish the generation: best-so-far, ranks, gradient, Adam step; returns information.
 
         ``fitness`` has shape (2B,) in candidate order and is maximised. NaN counts as the worst
@@ -245,6 +246,10 @@ class OpenAIES:
         ``utilities`` (u, (2B,)), ``nan_count``, ``best_index`` (candidate at the top of the
         ranking), ``best_sample_fitness``, ``mean_fitness`` (over non-NaN values),
         ``grad_norm`` (||g||), ``step_norm`` (||delta c||).
+
+        ``noise_sum(generation, w_b)`` may supply sum_b w_b eps_b (the parallel layer's ``reduce``
+        mode: each rank sums its own pairs, one Allreduce combines them); by default every pair is
+        regenerated here.
         """
         fitness_p = self._check_fitness(fitness)
         ranked_p, nan_count = self._nan_to_worst(fitness_p)
@@ -267,7 +272,11 @@ class OpenAIES:
 
         # Regenerate eps_b pair by pair, g += w_b * eps_b element-wise in pair order (compiled,
         # O(n) memory): the same sum whatever BLAS, threads or ranks do.
-        g_n = self._noise.weighted_sum(generation, np.arange(B), w_b)
+        if noise_sum is None:
+            g_n = self._noise.weighted_sum(generation, np.arange(B), w_b)
+        else:
+            g_n = np.array(noise_sum(generation, w_b), dtype=np.float64)
+            assert g_n.shape == (n,), g_n.shape
         g_n /= 2 * B
 
         if self.wdecay:

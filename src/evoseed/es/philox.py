@@ -204,3 +204,24 @@ def accumulate(key: tuple[int, int], pairs: np.ndarray, weights: np.ndarray, out
     buf = np.empty(_buffer_words(out.shape[0]), dtype=np.uint64)
     accumulate_weighted_normals(np.uint64(key[0]), np.uint64(key[1]), np.asarray(pairs, dtype=np.int64),
                                 np.asarray(weights, dtype=np.float64), out, buf, ZIG_K, ZIG_W, ZIG_F, ZIG_R)
+
+
+#: Fixed-point scale of the exact (order-independent) noise sums: 2**-40 ~ 9e-13 resolution, room
+#: for |sum| < 2**63 with |w eps| < 8 over up to 2**19 pairs.
+QUANTUM_BITS = 40
+
+
+@njit(cache=True)
+def accumulate_quantized_normals(k0, k1, pairs, weights, out_int, buf, scale, zk, zw, zf, zr):
+    """out_int[i] += round(weights[j] * eps_{pairs[j]}[i] * scale) for every listed pair.
+
+    Integer sums are exact, so partial sums formed on different ranks add up to the same total in
+    any order: the gradient of the ``reduce`` noise mode does not depend on the number of ranks.
+    """
+    n = out_int.shape[0]
+    tmp = np.empty(n)
+    for j in range(pairs.shape[0]):
+        _normals_into(tmp, buf, k0, k1, np.uint64(pairs[j]), zk, zw, zf, zr, 1.0, False)
+        w = weights[j]
+        for i in range(n):
+            out_int[i] += np.int64(math.floor(w * tmp[i] * scale + 0.5))

@@ -22,6 +22,9 @@ class Communicator(Protocol):
     def allgather_object(self, value):
         """Every rank's picklable value, in rank order (small things: messages, checksums)."""
 
+    def allreduce_sum_int64(self, local: np.ndarray) -> np.ndarray:
+        """Element-wise sum over ranks of an int64 vector (exact, so the order does not matter)."""
+
     def abort(self, message: str, code: int = 1) -> None:
         """Print ``message`` and end the whole job now, every rank, with exit status ``code``."""
 
@@ -42,6 +45,9 @@ class SerialCommunicator:
 
     def allgather_object(self, value):
         return [value]
+
+    def allreduce_sum_int64(self, local):
+        return np.array(local, dtype=np.int64)
 
     def abort(self, message, code=1):
         import sys

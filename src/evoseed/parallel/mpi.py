@@ -33,6 +33,12 @@ class MPICommunicator:
     def allgather_object(self, value):
         return self.comm.allgather(value)
 
+    def allreduce_sum_int64(self, local):
+        local = np.ascontiguousarray(local, dtype=np.int64)
+        out = np.empty_like(local)
+        self.comm.Allreduce(local, out, op=self._MPI.SUM)
+        return out
+
     def abort(self, message, code=1):
         print(message, file=sys.stderr, flush=True)
         sys.stdout.flush()
