@@ -53,11 +53,34 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("-d", "--outdir", default=".", help="output folder (default: the current folder)")
     train.add_argument("--maxmsteps", type=float, default=None,
                        help="override the config's [ADAPT] maxmsteps (millions of steps)")
+    train.add_argument("--max-generations", type=_positive_int, default=None,
+                       help="also stop after this many generations (benchmarks, smoke tests)")
     train.add_argument("-q", "--quiet", action="store_true", help="no per-generation lines")
 
+    plot = commands.add_parser("plot", help="learning curves and a summary table from statS*.npy files")
+    plot.add_argument("-d", "--outdir", required=True, help="folder with statS<seed>.npy files")
+    plot.add_argument("--out", default=None, help="image file (default OUTDIR/curves.png; .png, .pdf, .svg)")
+    plot.add_argument("--reference", nargs="?", const="evorobotpy", default=None,
+                      help="overlay another folder of stat files; alone: evorobotpy's bundled results")
+    scale = plot.add_mutually_exclusive_group()
+    scale.add_argument("--log-x", dest="log_x", action="store_true", default=None, help="logarithmic steps axis")
+    scale.add_argument("--linear-x", dest="log_x", action="store_false", help="linear steps axis")
+    plot.add_argument("--json", action="store_true", help="end with one JSON line of the summary")
+
+    render = commands.add_parser("render", help="animate the double pole under a saved genotype")
+    render.add_argument("-f", "--config", required=True, help="the .ini file (evorobotpy format)")
+    render.add_argument("-t", "--genotype", required=True, help="a .npy genotype, e.g. bestgS1.npy")
+    render.add_argument("--episodes", type=_positive_int, default=1, help="episodes to show (default 1)")
+    render.add_argument("--out", default=None, help="FILE.gif or FILE.mp4 (default: a live window if a display exists)")
+    render.add_argument("--seed", type=_nonnegative_int, default=1, help="seed of the episodes (as evoseed test)")
+    render.add_argument("--fps", type=_positive_int, default=25, help="frames per second (default 25)")
+    render.add_argument("--every", type=_positive_int, default=None, help="draw every k-th step")
+    render.add_argument("--max-frames", type=_positive_int, default=None, help="cap on the frames drawn")
+
     bench = commands.add_parser("bench", help="measure speed (figures quoted in README.md)")
-    bench.add_argument("what", choices=["rollout", "train"],
-                       help="rollout: kernel steps/s on one core; train: whole runs at several rank counts")
+    bench.add_argument("what", choices=["rollout", "train", "large"],
+                       help="rollout: kernel steps/s on one core; train: whole runs at several rank counts; "
+                            "large: noise modes for 541..10^6-parameter networks")
     bench.add_argument("-f", "--config", default=None, help="train: the config (default configs/ErDpole.ini)")
     bench.add_argument("--ranks", default="1,2,4,8", help="train: rank counts, comma-separated (default 1,2,4,8)")
     bench.add_argument("--maxmsteps", type=float, default=20.0, help="train: budget of each run (default 20)")
@@ -75,6 +98,21 @@ def main(argv: list[str] | None = None) -> int:
                           as_json=args.json)
         elif args.command == "train":
             return _train(args, argv if argv is not None else sys.argv[1:])
+        elif args.command == "plot":
+            import json
+
+            from evoseed.bench import reference_dir
+            from evoseed.plot import plot_runs
+
+            reference = str(reference_dir()) if args.reference == "evorobotpy" else args.reference
+            result = plot_runs(args.outdir, out_file=args.out, reference_dir=reference, log_x=args.log_x)
+            if args.json:
+                print(json.dumps(result, default=str))
+        elif args.command == "render":
+            from evoseed.render import render_episodes
+
+            render_episodes(args.config, args.genotype, episodes=args.episodes, out_file=args.out, seed=args.seed,
+                            fps=args.fps, max_frames=args.max_frames, every=args.every)
         elif args.command == "bench":
             from evoseed.bench import run_bench
 
@@ -101,7 +139,7 @@ def _train(args, argv: list[str]) -> int:
             raise EvoseedError("-w: evoseed is already running under an MPI launcher; use either -w N or mpiexec -n N")
         return _launch_workers(args, argv)
     train(args.config, seed=args.seed, replications=args.replications, outdir=args.outdir, quiet=args.quiet,
-          maxmsteps=args.maxmsteps)
+          maxmsteps=args.maxmsteps, max_generations=args.max_generations)
     return 0
 
 

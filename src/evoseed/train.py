@@ -78,7 +78,8 @@ class RunSummary:
 class Run:
     """One seed of a training run on this rank."""
 
-    def __init__(self, config: Config, seed: int, outdir: Path, comm, quiet: bool = False, out=print):
+    def __init__(self, config: Config, seed: int, outdir: Path, comm, quiet: bool = False, out=print,
+                 max_generations: int | None = None):
         self.config = config
         self.seed = seed
         self.outdir = outdir
@@ -93,6 +94,7 @@ class Run:
         self.noise_mode = resolve_noise_mode(a.noise_mode, self.task.nparams)
         self.evaluator = GenerationEvaluator(self.task, seed, comm, self.noise_mode)
         self.max_steps = a.maxsteps_total
+        self.max_generations = max_generations
         self.stats: list[list[float]] = []
         self.last = {}
         self.fault = FaultInjection.from_environment()
@@ -159,7 +161,8 @@ class Run:
         if self.is_root and not self.quiet:
             self.out(f"seed {self.seed}: {self.task.name}, {self.task.nparams} parameters, {a.pairs} pairs, "
                      f"budget {self.max_steps} steps, {self.comm.size} rank(s), noise mode {self.noise_mode}")
-        while self.es.state.steps < self.max_steps:
+        while self.es.state.steps < self.max_steps and (
+                self.max_generations is None or self.es.state.generation < self.max_generations):
             before = self.es.state.steps
             info = self.generation()
             if self.is_root:
@@ -249,7 +252,8 @@ def _setup(config_path: str, outdir: str, comm, maxmsteps: float | None = None) 
 
 
 def train(config_path: str, seed: int = 1, replications: int = 1, outdir: str = ".", comm=None,
-          quiet: bool = False, out=print, maxmsteps: float | None = None) -> list[RunSummary]:
+          quiet: bool = False, out=print, maxmsteps: float | None = None,
+          max_generations: int | None = None) -> list[RunSummary]:
     """``evoseed train``: run ``replications`` seeds (seed, seed + 1, ...) on every rank of ``comm``."""
     if comm is None:
         from evoseed.parallel import get_communicator
@@ -272,7 +276,7 @@ def train(config_path: str, seed: int = 1, replications: int = 1, outdir: str = 
     summaries = []
     try:
         for r in range(replications):
-            run = Run(config, seed + r, out_path, comm, quiet=quiet, out=out)
+            run = Run(config, seed + r, out_path, comm, quiet=quiet, out=out, max_generations=max_generations)
             summary = run.run()
             summaries.append(summary)
             if comm.rank == 0 and not quiet:
