@@ -356,3 +356,12 @@ def test_exports():
 
     assert set(es_pkg.__all__) == {"OpenAIES", "ESState"}
     assert isinstance(OpenAIES(np.zeros(2), pairs=1).state, ESState)
+
+
+def test_infinite_fitness_is_worst_too():
+    es = OpenAIES(np.zeros(3), pairs=2, seed=1)
+    es.ask()
+    info = es.tell(np.array([np.inf, 1.0, -np.inf, 2.0]))
+    assert info["nan_count"] == 2
+    assert es.state.best_fitness == 2.0
+    np.testing.assert_array_equal(np.argsort(info["utilities"], kind="stable")[:2], [0, 2])

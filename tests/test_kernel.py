@@ -116,3 +116,17 @@ def test_items_equal_batch():
     r, s = kernel.items(params_kn, states, genotype, state)
     np.testing.assert_array_equal(r, r_ke[genotype, state])
     np.testing.assert_array_equal(s, s_ke[genotype, state])
+
+
+def test_diverging_policy_fails_instead_of_balancing_forever():
+    """A linear output with huge weights gives an infinite force: the state turns non-finite and the
+    episode must end as a failure, not score every step (evorobotpy's comparisons would)."""
+    net = make_network(0, 3, 0, 1, bias=True, out_type=3)
+    kernel = DoublePoleKernel(net, max_steps=1000)
+    params = np.array([1e300, 1e300, 1e300, 1e300])
+    r, s = kernel.episodes(params, np.array([[0.1, 0, 0.01, 0, 0.01, 0]]))
+    assert s[0] == 1 and r[0] == 0.0
+    env = DoublePole()
+    env.reset(options={"state": [0.1, 0, 0.01, 0, 0.01, 0]})
+    _, reward, terminated, _, _ = env.step(np.array([np.inf], dtype=np.float32))
+    assert terminated and reward == 0.0

@@ -159,17 +159,15 @@ def step_state(constants, action, state):
 
 @njit(cache=True, error_model="numpy")
 def failed(constants, state):
-    """True when the cart left the track or a pole fell past the angle limit."""
+    """True when the cart left the track or a pole fell past the angle limit.
+
+    Written as "not inside" so that a non-finite state (a diverging policy's huge force) counts
+    as a failure; evorobotpy's "outside" tests would let a NaN state balance forever.
+    """
     edge = constants[C_TRACK_EDGE]
     limit = constants[C_ANGLE_LIMIT]
-    return (
-        state[0] < -edge
-        or state[0] > edge
-        or state[2] < -limit
-        or state[2] > limit
-        or state[4] < -limit
-        or state[4] > limit
-    )
+    inside = (-edge <= state[0] <= edge) and (-limit <= state[2] <= limit) and (-limit <= state[4] <= limit)
+    return not inside
 
 
 # Observation: positions scaled as evorobotpy does; velocities (classic variant) scaled as in

@@ -216,8 +216,9 @@ class OpenAIES:
 
     @staticmethod
     def _nan_to_worst(fitness_p: np.ndarray) -> tuple[np.ndarray, int]:
-        nan_p = np.isnan(fitness_p)
-        return np.where(nan_p, -np.inf, fitness_p), int(nan_p.sum())
+        """NaN and infinite fitness (a diverging policy) rank as the worst value; returns their count."""
+        bad_p = ~np.isfinite(fitness_p)
+        return np.where(bad_p, -np.inf, fitness_p), int(bad_p.sum())
 
     def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float) -> np.ndarray:
         """What evorobotpy tests for generalisation this generation (call it before :meth:`tell`).
@@ -262,7 +263,7 @@ class OpenAIES:
         # of evorobotpy's sequential updateBest is the first index holding the maximum.
         first_best = int(np.argmax(ranked_p))
         if ranked_p[first_best] > state.best_fitness:
-            state.best_fitness = float(fitness_p[first_best])
+            state.best_fitness = float(ranked_p[first_best])
             state.best_params = self.candidate(first_best)
         if centroid_fitness is not None:
             self.update_best(centroid_fitness, c_n)
@@ -290,7 +291,7 @@ class OpenAIES:
         state.v = v_n
         state.generation = generation
 
-        finite_p = fitness_p[~np.isnan(fitness_p)]
+        finite_p = fitness_p[np.isfinite(fitness_p)]
         top = int(np.argsort(ranked_p, kind="stable")[-1])
         return {
             "generation": generation,

@@ -37,7 +37,7 @@ def reference_generation(centroid: np.ndarray, m: np.ndarray, v: np.ndarray, gen
     for b in range(B):
         fitness.append(float(fitness_fn(c + noise_std * eps[b])))
         fitness.append(float(fitness_fn(c - noise_std * eps[b])))
-    fitness = [-math.inf if math.isnan(f) else f for f in fitness]
+    fitness = [f if math.isfinite(f) else -math.inf for f in fitness]  # diverged: the worst
 
     # 2. Centred ranks: sort ascending (Python's sort is stable: ties keep index order),
     #    the candidate of rank i gets i / (2B - 1) - 0.5.
