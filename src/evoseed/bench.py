@@ -104,7 +104,7 @@ def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: 
             thirds = np.array_split(np.arange(gens), 3)
             shares = SPLITS["episodes"](cfg.adapt.pairs, cfg.policy.ntrials, n)
             gen_blocks = split_episodes(cfg.policy.nttrials, n)
-            sent_values = np.mean([s.size + 2 + len(b) + 2 for s, b in zip(shares, gen_blocks)])
+            sent_values = np.mean([s.size + 3 + len(b) + 2 for s, b in zip(shares, gen_blocks)])
             rows.append({
                 "ranks": n, "oversubscribed": n > cores, "wall_s": wall, "generations": gens,
                 "steps": int(log["steps"][-1]),
@@ -172,7 +172,7 @@ def bench_large(sizes=(541, 10**4, 10**5, 10**6), ranks: int = 2, pairs: int = 5
                 keep = slice(1, None)
                 B, n = pairs, 5 * hiddens + 1
                 shares = SPLITS["pairs" if mode == "reduce" else "episodes"](B, 1, ranks)
-                sent = np.mean([s.size + 2 for s in shares]) * 8 + (8 * n if mode == "reduce" else 0)
+                sent = np.mean([s.size + 3 for s in shares]) * 8 + (8 * n if mode == "reduce" else 0)
                 rows.append({"nparams": n, "mode": mode, "ranks": ranks,
                              "generation_ms": 1e3 * float(log["seconds"][keep].mean()),
                              **{f"{k}_ms": 1e3 * float(log[f"{k}_s"][keep].mean())

@@ -43,7 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     test.add_argument("--json", action="store_true", help="end with one JSON line of the results")
 
     train = commands.add_parser("train", help="run the evolution strategy (evorobotpy's es.py)")
-    train.add_argument("-f", "--config", required=True, help="the .ini file (evorobotpy format)")
+    train.add_argument("-f", "--config", default=None, help="the .ini file (evorobotpy format)")
+    train.add_argument("--resume", metavar="OUTDIR", default=None,
+                       help="continue the run an earlier evoseed train wrote in OUTDIR (any worker count)")
     train.add_argument("-s", "--seed", type=_nonnegative_int, default=1, help="run seed (default 1)")
     train.add_argument("-n", "--replications", type=_positive_int, default=1,
                        help="number of seeds to run one after the other: seed, seed+1, ... (default 1)")
@@ -122,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
                 raise EvoseedError(f"--ranks {args.ranks!r}: expected comma-separated integers, e.g. 1,2,4") from None
             run_bench(args.what, as_json=args.json, config=args.config, ranks=ranks, maxmsteps=args.maxmsteps)
     except EvoseedError as err:
-        print(f"evoseed: error: {err}", file=sys.stderr)
+        if not err.quiet:  # a copy of an error every MPI rank raised: rank 0 speaks for all
+            print(f"evoseed: error: {err}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
         print("evoseed: interrupted", file=sys.stderr)
@@ -138,27 +141,35 @@ def _train(args, argv: list[str]) -> int:
         if launched_by_mpi():
             raise EvoseedError("-w: evoseed is already running under an MPI launcher; use either -w N or mpiexec -n N")
         return _launch_workers(args, argv)
-    train(args.config, seed=args.seed, replications=args.replications, outdir=args.outdir, quiet=args.quiet,
-          maxmsteps=args.maxmsteps, max_generations=args.max_generations)
+    if args.resume is None and args.config is None:
+        raise EvoseedError("train: give a config with -f CONFIG (or --resume OUTDIR)")
+    train(args.config, seed=args.seed, replications=args.replications,
+          outdir=args.resume if args.resume is not None else args.outdir, quiet=args.quiet,
+          maxmsteps=args.maxmsteps, max_generations=args.max_generations, resume=args.resume is not None)
     return 0
 
 
 def _launch_workers(args, argv: list[str]) -> int:
-    """Re-run this same command under ``mpiexec -n N`` (config checked here first, once)."""
+    """Re-run this same command under ``mpiexec -n N`` (checked here first, once).
+
+    SIGINT/SIGTERM sent to this process are passed on to the launcher, which passes them to every
+    rank; the ranks then stop together after the current generation and write a checkpoint.
+    """
+    import signal
     import subprocess
 
     from evoseed.config import load_config
     from evoseed.io.files import ensure_output_dir
     from evoseed.task import Task
-    from evoseed.train import find_mpiexec
+    from evoseed.train import check_worker_count, find_mpiexec, override_budget
 
-    from evoseed.train import override_budget
-
-    Task(override_budget(load_config(args.config), args.maxmsteps))
-    ensure_output_dir(args.outdir)
+    check_worker_count(args.workers)
+    if args.resume is None:
+        Task(override_budget(load_config(args.config), args.maxmsteps))
+        ensure_output_dir(args.outdir)
     child_argv = []
     skip = False
-    for i, a in enumerate(argv):
+    for a in argv:
         if skip:
             skip = False
             continue
@@ -169,7 +180,17 @@ def _launch_workers(args, argv: list[str]) -> int:
             continue
         child_argv.append(a)
     command = [find_mpiexec(), "-n", str(args.workers), sys.executable, "-m", "evoseed", *child_argv]
-    return subprocess.run(command).returncode
+    child = subprocess.Popen(command)
+
+    def forward(signum, _frame):
+        child.send_signal(signum)
+
+    previous = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return child.wait()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 if __name__ == "__main__":

@@ -6,9 +6,18 @@ so a message must say everything needed to fix the problem, in one line, with no
 
 
 class EvoseedError(Exception):
-    """An error the user can fix; the CLI prints str(err) as one line and exits with `exit_code`."""
+    """An error the user can fix; the CLI prints str(err) as one line and exits with `exit_code`.
+
+    ``quiet`` marks a copy of an error that every MPI rank raised alike: only rank 0 prints it.
+    """
 
     exit_code = 2
+    quiet = False
+
+    def __init__(self, message: str = "", exit_code: int | None = None):
+        super().__init__(message)
+        if exit_code is not None:
+            self.exit_code = exit_code
 
 
 class ConfigError(EvoseedError):

@@ -42,6 +42,7 @@ class SampleResults:
     steps: int
     times: PhaseTimes = field(default_factory=PhaseTimes)
     rank_compute: np.ndarray | None = None  # (size,) seconds of work per rank
+    stop_requested: bool = False  # some rank was asked to stop (SIGINT/SIGTERM): all stop after this generation
 
 
 def _split_wait(exchange: float, compute_r: np.ndarray, rank: int) -> tuple[float, float]:
@@ -86,7 +87,7 @@ class GenerationEvaluator:
         self.noise_mode = noise_mode
         self.shares = SPLITS["pairs" if noise_mode == "reduce" else "episodes"](self.pairs, self.ntrials, comm.size)
         self.mine = self.shares[comm.rank]
-        self.sample_counts = [s.size + 2 for s in self.shares]  # + steps, + compute seconds
+        self.sample_counts = [s.size + 3 for s in self.shares]  # + steps, compute seconds, stop flag
         # row of each genotype index (candidate c, centroid 2B) in this rank's parameter table
         self._row = np.full(2 * self.pairs + 1, -1, dtype=np.int64)
         for j, b in enumerate(self.mine.pairs):
@@ -119,8 +120,12 @@ class GenerationEvaluator:
         table = np.concatenate(own + [centroid_states])
         return table, self._item_rows * E + self.mine.item_episode
 
-    def samples_and_centroid(self, es) -> SampleResults:
-        """Fitness of all 2B candidates and of the centroid of the generation about to run."""
+    def samples_and_centroid(self, es, stop: bool = False) -> SampleResults:
+        """Fitness of all 2B candidates and of the centroid of the generation about to run.
+
+        ``stop`` (this rank received a stop signal) travels with the results, so that every rank
+        learns of it in the same generation and they all stop together.
+        """
         generation = es.state.generation + 1
         t0 = time.perf_counter()
         table, item_state = self._state_table(generation)
@@ -137,23 +142,25 @@ class GenerationEvaluator:
                                                            np.zeros(len(c_items), dtype=np.int64), item_state[c_items])
         t2 = time.perf_counter()
         t1 = t0 + building
-        local = np.concatenate([returns, [steps.sum(), t2 - t0]])
+        local = np.concatenate([returns, [steps.sum(), t2 - t0, float(stop)]])
         gathered = self.comm.allgather_vectors(local, self.sample_counts)
         t3 = time.perf_counter()
 
         returns_ce = np.empty((2 * self.pairs + 1, self.ntrials))
         compute_r = np.empty(self.comm.size)
         steps_total = 0
+        stop_requested = False
         offset = 0
         for r, share in enumerate(self.shares):
             returns_ce[share.item_genotype, share.item_episode] = gathered[offset:offset + share.size]
             steps_total += int(gathered[offset + share.size])
             compute_r[r] = gathered[offset + share.size + 1]
-            offset += share.size + 2
+            stop_requested |= gathered[offset + share.size + 2] != 0.0
+            offset += share.size + 3
         fitness = returns_ce[:-1].mean(axis=1)
         wait, comm = _split_wait(t3 - t2, compute_r, self.comm.rank)
         times = PhaseTimes(noise=t1 - t0, evaluate=t2 - t1, wait=wait, comm=comm)
-        return SampleResults(fitness, float(returns_ce[-1].mean()), steps_total, times, compute_r)
+        return SampleResults(fitness, float(returns_ce[-1].mean()), steps_total, times, compute_r, stop_requested)
 
     def noise_sum(self, es):
         """The ``noise_sum`` for :meth:`OpenAIES.tell` in ``reduce`` mode (None in ``shared`` mode)."""

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import time
 import traceback
 from dataclasses import dataclass, replace
@@ -21,6 +22,8 @@ from evoseed.config import Config, load_config
 from evoseed.errors import EvoseedError
 from evoseed.es import OpenAIES
 from evoseed.evaluate import GenerationEvaluator, PhaseTimes, resolve_noise_mode
+from evoseed.io.checkpoint import (CheckpointError, check_compatible, checkpoint_path, load_checkpoint,
+                                   read_manifest, save_checkpoint, write_manifest)
 from evoseed.io.files import ensure_output_dir, fit_line, save_npy_atomic, write_bytes_atomic, write_text_atomic
 from evoseed.task import Task
 
@@ -29,6 +32,44 @@ class DivergenceError(EvoseedError):
     """Ranks hold different parameters: the run can no longer be trusted."""
 
     exit_code = 3
+
+
+class Interrupted(EvoseedError):
+    """The run was asked to stop (SIGINT/SIGTERM); a checkpoint was written first."""
+
+
+class StopRequest:
+    """Turns SIGINT/SIGTERM into a flag the loop reads between generations (no exception mid-step).
+
+    Every signal only sets the flag: under an MPI launcher a Ctrl-C reaches a rank twice (from the
+    terminal and forwarded by the launcher), and both must mean "stop after this generation".
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._previous = {}
+
+    def _handle(self, signum, _frame):
+        self.signum = signum
+
+    def __enter__(self):
+        for sig in self.SIGNALS:
+            try:
+                self._previous[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread: leave signals alone
+                pass
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        return False
+
+    @property
+    def pending(self) -> bool:
+        return self.signum is not None
 
 
 @dataclass(frozen=True)
@@ -79,7 +120,7 @@ class Run:
     """One seed of a training run on this rank."""
 
     def __init__(self, config: Config, seed: int, outdir: Path, comm, quiet: bool = False, out=print,
-                 max_generations: int | None = None):
+                 max_generations: int | None = None, stop: StopRequest | None = None):
         self.config = config
         self.seed = seed
         self.outdir = outdir
@@ -100,6 +141,38 @@ class Run:
         self.fault = FaultInjection.from_environment()
         self.total_timings: dict[str, float] = {}
         self.log_rows: list[list[float]] = []
+        self.stop = stop or StopRequest()
+        self.stop_agreed = False
+        self.elapsed_before = 0.0  # seconds of earlier sessions of this run (resume)
+
+    # -- checkpoints -----------------------------------------------------------------------------
+
+    def checkpoint(self, runtime: float, finished: bool = False) -> None:
+        """Write the whole state of this seed's run (rank 0), atomically."""
+        s = self.es.state
+        meta = {"seed": self.seed, "generation": s.generation, "steps": s.steps, "best_fitness": s.best_fitness,
+                "best_gen_fitness": s.best_gen_fitness, "finished": finished, "runtime": runtime,
+                "config_ini": Path(self.config.path).read_text() if Path(self.config.path).is_file()
+                else self.config.to_ini(), "noise_mode": self.noise_mode}
+        arrays = {"centroid": s.centroid, "m": s.m, "v": s.v, "best_params": s.best_params,
+                  "best_gen_params": s.best_gen_params, "stats": np.asarray(self.stats, dtype=np.float64).reshape(-1, 6),
+                  "log": np.asarray(self.log_rows, dtype=np.float64).reshape(-1, len(LOG_COLUMNS))}
+        save_checkpoint(checkpoint_path(self.outdir, self.seed), meta, arrays)
+
+    def restore(self, meta: dict, arrays: dict) -> None:
+        """Continue from a checkpoint: the state, statistics and log exactly as they were."""
+        s = self.es.state
+        if arrays["centroid"].shape != s.centroid.shape:
+            raise CheckpointError(f"checkpoint of seed {self.seed} holds {arrays['centroid'].size} parameters; "
+                                  f"the config's network has {s.centroid.size}")
+        s.centroid, s.m, s.v = arrays["centroid"].copy(), arrays["m"].copy(), arrays["v"].copy()
+        s.generation, s.steps = int(meta["generation"]), int(meta["steps"])
+        s.best_fitness, s.best_gen_fitness = float(meta["best_fitness"]), float(meta["best_gen_fitness"])
+        s.best_params = arrays["best_params"].copy() if "best_params" in arrays else None
+        s.best_gen_params = arrays["best_gen_params"].copy() if "best_gen_params" in arrays else None
+        self.stats = arrays["stats"].tolist()
+        self.log_rows = arrays["log"].tolist()
+        self.elapsed_before = float(meta.get("runtime", 0.0))
 
     # -- the loop ------------------------------------------------------------------------------
 
@@ -108,7 +181,8 @@ class Run:
         start = time.perf_counter()
         if self.fault is not None:
             self.fault.maybe_strike(self.comm.rank, state)
-        samples = self.evaluator.samples_and_centroid(es)
+        samples = self.evaluator.samples_and_centroid(es, stop=self.stop.pending)
+        self.stop_agreed = samples.stop_requested
         state.steps += samples.steps
         gen_fit, gen_times, gen_compute = None, PhaseTimes(), np.zeros(self.comm.size)
         if self.evaluator.nttrials > 0:
@@ -159,24 +233,35 @@ class Run:
         last_save = time.monotonic()
         a = self.config.adapt
         if self.is_root and not self.quiet:
+            resumed = f", resumed at generation {self.es.state.generation}" if self.es.state.generation else ""
             self.out(f"seed {self.seed}: {self.task.name}, {self.task.nparams} parameters, {a.pairs} pairs, "
-                     f"budget {self.max_steps} steps, {self.comm.size} rank(s), noise mode {self.noise_mode}")
+                     f"budget {self.max_steps} steps, {self.comm.size} rank(s), noise mode {self.noise_mode}{resumed}")
         while self.es.state.steps < self.max_steps and (
                 self.max_generations is None or self.es.state.generation < self.max_generations):
             before = self.es.state.steps
             info = self.generation()
+            runtime = self.elapsed_before + time.perf_counter() - start
             if self.is_root:
                 if not self.quiet:
                     self.log_line(info, self.es.state.steps - before)
-                if a.saveeach > 0 and time.monotonic() - last_save > 60 * a.saveeach:
-                    self.save(time.perf_counter() - start)
+                if self.stop_agreed or self.es.state.generation % a.checkpointeach == 0:
+                    self.checkpoint(runtime)
+                if self.stop_agreed or (a.saveeach > 0 and time.monotonic() - last_save > 60 * a.saveeach):
+                    self.save(runtime)
                     last_save = time.monotonic()
+            if self.stop_agreed:
+                name = signal.Signals(self.stop.signum).name if self.stop.signum else "a signal on another rank"
+                raise Interrupted(f"stopped by {name} after generation {self.es.state.generation}; checkpoint "
+                                  f"written; continue with: evoseed train --resume {self.outdir}",
+                                  exit_code=128 + (self.stop.signum or signal.SIGTERM))
         seconds = time.perf_counter() - start
+        runtime = self.elapsed_before + seconds
         if os.environ.get("EVOSEED_DEBUG_TIMINGS"):
             import sys
             print(f"rank {self.comm.rank}: " + ", ".join(f"{k} {v:.2f}" for k, v in self.total_timings.items()), file=sys.stderr)
         if self.is_root:
-            self.save(seconds)
+            self.save(runtime)
+            self.checkpoint(runtime, finished=True)
         s = self.es.state
         return RunSummary(self.seed, s.generation, s.steps, s.best_fitness, s.best_gen_fitness, seconds,
                           dict(self.total_timings))
@@ -241,49 +326,88 @@ def override_budget(config: Config, maxmsteps: float | None) -> Config:
         raise EvoseedError(f"--maxmsteps {maxmsteps}: {err}") from None
 
 
-def _setup(config_path: str, outdir: str, comm, maxmsteps: float | None = None) -> tuple[Config, Path]:
-    config = override_budget(load_config(config_path), maxmsteps)
-    Task(config)  # validates the environment and the network now, not mid-run
+def _setup(config_path: str | None, outdir: str, comm, maxmsteps: float | None, resume: bool,
+           seed: int, replications: int, max_generations: int | None) -> tuple[Config, Path, dict]:
+    """Load and check everything before the first generation; returns (config, outdir, manifest)."""
     out = Path(outdir)
+    if resume:
+        manifest = read_manifest(out)
+        saved_config = out / manifest["config"]
+        config = load_config(config_path or saved_config)
+        if config_path is not None:  # a changed config may only change what does not alter the run
+            check_compatible(saved_config, saved_config.read_text(), config)
+        budget = maxmsteps if maxmsteps is not None else manifest.get("maxmsteps")
+        config = override_budget(config, budget)
+        manifest = dict(manifest, maxmsteps=budget,
+                        max_generations=max_generations if max_generations is not None
+                        else manifest.get("max_generations"))
+    else:
+        if config_path is None:
+            raise EvoseedError("train: give a config with -f CONFIG (or --resume OUTDIR)")
+        config = override_budget(load_config(config_path), maxmsteps)
+        manifest = {"config": Path(config.path).name, "seed": seed, "replications": replications,
+                    "maxmsteps": maxmsteps, "max_generations": max_generations}
+    Task(config)  # validates the environment and the network now, not mid-run
     if comm.rank == 0:
         ensure_output_dir(out)
-        copy_config(config, out)
-    return config, out
+        if not resume:
+            copy_config(config, out)
+        write_manifest(out, manifest)
+    return config, out, manifest
 
 
-def train(config_path: str, seed: int = 1, replications: int = 1, outdir: str = ".", comm=None,
-          quiet: bool = False, out=print, maxmsteps: float | None = None,
-          max_generations: int | None = None) -> list[RunSummary]:
-    """``evoseed train``: run ``replications`` seeds (seed, seed + 1, ...) on every rank of ``comm``."""
-    if comm is None:
-        from evoseed.parallel import get_communicator
-
-        comm = get_communicator()
-    # Setup errors (a bad config, an unwritable folder) are agreed on by all ranks, so every rank
-    # exits cleanly with the same one-line message instead of some ranks waiting forever.
-    problem = None
+def _agree_on_setup(comm, setup):
+    """Run ``setup`` on every rank; if any rank fails, all raise the first failure (rank 0 prints it)."""
+    problem, result = None, None
     try:
-        config, out_path = _setup(config_path, outdir, comm, maxmsteps)
+        result = setup()
     except EvoseedError as err:
         problem = (comm.rank, str(err), err.exit_code)
     problems = [p for p in comm.allgather_object(problem) if p is not None]
     if problems:
         rank, message, code = problems[0]
-        err = EvoseedError(message if rank == 0 else f"rank {rank}: {message}")
-        err.exit_code = code
+        err = EvoseedError(message if rank == 0 else f"rank {rank}: {message}", exit_code=code)
+        err.quiet = comm.rank != 0
         raise err
+    return result
+
+
+def train(config_path: str | None, seed: int = 1, replications: int = 1, outdir: str = ".", comm=None,
+          quiet: bool = False, out=print, maxmsteps: float | None = None,
+          max_generations: int | None = None, resume: bool = False) -> list[RunSummary]:
+    """``evoseed train``: run ``replications`` seeds (seed, seed + 1, ...) on every rank of ``comm``.
+
+    With ``resume``, ``outdir`` is a folder an earlier ``evoseed train`` wrote: finished seeds are
+    skipped, an interrupted one continues from its checkpoint, the rest start; ``config_path``
+    (optional then) may change only the keys that do not alter the run.
+    """
+    if comm is None:
+        from evoseed.parallel import get_communicator
+
+        comm = get_communicator()
+    config, out_path, manifest = _agree_on_setup(
+        comm, lambda: _setup(config_path, outdir, comm, maxmsteps, resume, seed, replications, max_generations))
+    first_seed, replications = int(manifest["seed"]), int(manifest["replications"])
+    max_generations = manifest.get("max_generations")
 
     summaries = []
     try:
-        for r in range(replications):
-            run = Run(config, seed + r, out_path, comm, quiet=quiet, out=out, max_generations=max_generations)
-            summary = run.run()
-            summaries.append(summary)
-            if comm.rank == 0 and not quiet:
-                out(f"seed {summary.seed}: done, {summary.generations} generations, {summary.steps} steps, "
-                    f"best generalisation {summary.best_gen_fitness:.2f}, {summary.seconds:.1f} s, "
-                    f"{summary.steps / max(summary.seconds, 1e-9) / 1e6:.2f} M steps/s")
-                out(f"seed {summary.seed}: time on rank 0: {summary.time_split()}")
+        with StopRequest() as stop:
+            for r in range(replications):
+                run = Run(config, first_seed + r, out_path, comm, quiet=quiet, out=out,
+                          max_generations=max_generations, stop=stop)
+                if resume and _resume_seed(run, comm, out) == "finished":
+                    continue
+                summary = run.run()
+                summaries.append(summary)
+                if comm.rank == 0 and not quiet:
+                    out(f"seed {summary.seed}: done, {summary.generations} generations, {summary.steps} steps, "
+                        f"best generalisation {summary.best_gen_fitness:.2f}, {summary.seconds:.1f} s, "
+                        f"{summary.steps / max(summary.seconds, 1e-9) / 1e6:.2f} M steps/s")
+                    out(f"seed {summary.seed}: time on rank 0: {summary.time_split()}")
+    except Interrupted as err:  # every rank stops at the same generation: a clean, collective exit
+        err.quiet = comm.rank != 0
+        raise
     except Exception as err:  # noqa: BLE001 - any failure on any rank must end the whole job
         if comm.size == 1:
             raise
@@ -293,6 +417,48 @@ def train(config_path: str, seed: int = 1, replications: int = 1, outdir: str = 
             message = f"evoseed: rank {comm.rank}: unexpected error:\n{traceback.format_exc()}"
         comm.abort(message, getattr(err, "exit_code", 1))
     return summaries
+
+
+def _resume_seed(run: Run, comm, out) -> str:
+    """Load this seed's checkpoint into ``run`` if there is one: 'finished', 'resumed' or 'fresh'."""
+    path = checkpoint_path(run.outdir, run.seed)
+
+    def load():
+        if not path.exists():
+            return None
+        meta, arrays = load_checkpoint(path)
+        check_compatible(path, meta["config_ini"], run.config)
+        return meta, arrays
+
+    loaded = _agree_on_setup(comm, load)
+    if loaded is None:
+        return "fresh"
+    meta, arrays = loaded
+    run.restore(meta, arrays)
+    done = run.es.state.steps >= run.max_steps or (
+        run.max_generations is not None and run.es.state.generation >= run.max_generations)
+    if done:
+        if comm.rank == 0 and not run.quiet:
+            out(f"seed {run.seed}: already finished ({run.es.state.generation} generations)")
+        return "finished"
+    return "resumed"
+
+
+#: ``-w`` starts processes on this machine only: at most this many per core (oversubscribed).
+MAX_WORKERS_PER_CORE = 8
+
+
+def check_worker_count(workers: int) -> None:
+    """Refuse a ``-w`` the local launch cannot honour: beyond a Slurm allocation, or far beyond the cores."""
+    slurm_tasks = os.environ.get("SLURM_NTASKS")
+    if slurm_tasks and slurm_tasks.isdigit() and workers > int(slurm_tasks):
+        raise EvoseedError(f"-w {workers}: the Slurm allocation has {slurm_tasks} tasks; ask for more "
+                           f"(sbatch -n {workers}) or use -w {slurm_tasks}")
+    cores = os.cpu_count() or 1
+    if workers > MAX_WORKERS_PER_CORE * cores:
+        raise EvoseedError(f"-w {workers}: this machine has {cores} cores and -w starts processes here only "
+                           f"(at most {MAX_WORKERS_PER_CORE * cores}); for more, launch on many machines with "
+                           f"mpiexec -f HOSTFILE -n {workers} evoseed train ... or srun")
 
 
 def find_mpiexec() -> str:

@@ -1,0 +1,97 @@
+"""Checkpoints: the whole state of one seed's run, in one atomically written ``.npz`` file.
+
+``checkpointS<seed>.npz`` holds the ES state (centroid, Adam moments, generation, steps, bests),
+the statistics and log rows so far, the config text and the seed: everything a resumed run needs
+to end bit for bit where an uninterrupted one would (all randomness is keyed, so there is no
+generator state to save). ``evoseed-run.json`` records how the run was started (config copy,
+first seed, replications, budget override), so ``evoseed train --resume OUTDIR`` needs nothing else.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import fields
+from pathlib import Path
+
+import numpy as np
+
+from evoseed.config import AdaptConfig, Config, PolicyConfig, parse_config
+from evoseed.errors import EvoseedError
+from evoseed.io.files import write_bytes_atomic, write_text_atomic
+
+FORMAT_VERSION = 1
+MANIFEST = "evoseed-run.json"
+
+#: Config keys that may change on resume: they do not alter the trajectory.
+RESUMABLE_CHANGES = {"maxmsteps", "saveeach", "saveeachg", "checkpointeach", "checksumeach"}
+
+
+class CheckpointError(EvoseedError):
+    """A checkpoint that is missing, unreadable or does not fit the run."""
+
+
+def checkpoint_path(outdir: Path, seed: int) -> Path:
+    return Path(outdir) / f"checkpointS{seed}.npz"
+
+
+def save_checkpoint(path: Path, meta: dict, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``arrays`` and the JSON-able ``meta`` into one .npz, atomically (no pickles)."""
+    buffer = io.BytesIO()
+    payload = {k: np.asarray(v) for k, v in arrays.items() if v is not None}
+    meta = dict(meta, format_version=FORMAT_VERSION)
+    payload["meta_json"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    np.savez(buffer, **payload)
+    write_bytes_atomic(path, buffer.getvalue())
+
+
+def load_checkpoint(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(arrays.pop("meta_json").tobytes().decode())
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no such checkpoint") from None
+    except (OSError, ValueError, KeyError, EOFError) as err:
+        raise CheckpointError(f"{path}: unreadable checkpoint ({str(err).splitlines()[0][:80]})") from None
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{path}: checkpoint format {meta.get('format_version')} (this evoseed reads "
+                              f"format {FORMAT_VERSION})")
+    return meta, arrays
+
+
+def config_differences(old: Config, new: Config) -> list[str]:
+    """``[SECTION] key: old -> new`` for every key that differs between two configs."""
+    out = []
+    for section, cls in (("ADAPT", AdaptConfig), ("POLICY", PolicyConfig)):
+        a, b = getattr(old, section.lower()), getattr(new, section.lower())
+        for f in fields(cls):
+            if getattr(a, f.name) != getattr(b, f.name):
+                out.append((f.name, f"[{section}] {f.name}: {getattr(a, f.name)!r} -> {getattr(b, f.name)!r}"))
+    return out
+
+
+def check_compatible(checkpoint: Path, saved_ini: str, config: Config) -> None:
+    """Refuse to resume a checkpoint under a config that would change the run, naming the keys."""
+    saved = parse_config(saved_ini, source=str(checkpoint))
+    blocking = [text for name, text in config_differences(saved, config) if name not in RESUMABLE_CHANGES]
+    if blocking:
+        raise CheckpointError(f"{checkpoint}: made with a different config ({'; '.join(blocking)}); "
+                              f"only {', '.join(sorted(RESUMABLE_CHANGES))} may change on resume")
+
+
+def write_manifest(outdir: Path, manifest: dict) -> None:
+    write_text_atomic(Path(outdir) / MANIFEST, json.dumps(manifest, indent=2) + "\n")
+
+
+def read_manifest(outdir: Path) -> dict:
+    path = Path(outdir) / MANIFEST
+    if not Path(outdir).is_dir():
+        raise CheckpointError(f"--resume {outdir}: no such folder")
+    if not path.is_file():
+        raise CheckpointError(f"--resume {outdir}: no {MANIFEST} there (not a folder evoseed train wrote)")
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise CheckpointError(f"{path}: unreadable ({err})") from None

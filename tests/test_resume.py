@@ -1,0 +1,137 @@
+"""Checkpoints: an interrupted run, resumed (with any worker count), ends bit for bit as an
+uninterrupted one; a dead rank ends the job fast; an incompatible config is refused by name."""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from evoseed.io.checkpoint import load_checkpoint
+
+from test_train import FILES, small_config
+
+BUDGET = 8.0  # million steps of the small config: ~10 s serial
+
+
+def start(*args):
+    return subprocess.Popen([sys.executable, "-m", "evoseed", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def run(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "evoseed", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def outputs_equal(a, b, seed=1):
+    for name in FILES:
+        f = name.format(s=seed)
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
+    # the summary line and the log agree but for times
+    fit_a, fit_b = ((d / f"S{seed}.fit").read_text().split("runtime")[0] for d in (a, b))
+    assert fit_a == fit_b
+    log_a, log_b = (np.genfromtxt(d / f"S{seed}.csv", delimiter=",", names=True) for d in (a, b))
+    for column in ("generation", "steps", "best_fitness", "best_generalisation", "mean_sample_fitness",
+                   "centroid_fitness", "best_sample_fitness", "nan_fitness"):
+        np.testing.assert_array_equal(log_a[column], log_b[column])
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("full")
+    config = small_config(tmp)
+    proc = run("train", "-f", config, "-d", tmp / "out", "--maxmsteps", BUDGET, "-q")
+    assert proc.returncode == 0, proc.stderr
+    return config, tmp / "out"
+
+
+@pytest.mark.parametrize("workers,resume_workers", [(1, 1), (2, 1), (1, 3)])
+def test_sigterm_at_a_random_generation_then_resume_is_bit_identical(tmp_path, uninterrupted, workers,
+                                                                      resume_workers):
+    config, reference = uninterrupted
+    out = tmp_path / "out"
+    proc = start("train", "-f", config, "-d", out, "--maxmsteps", BUDGET, "-q", "-w", workers)
+    time.sleep(random.uniform(3.0, 6.0))
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, stderr
+    assert "--resume" in stderr and len(stderr.strip().splitlines()) == 1
+    meta, _ = load_checkpoint(out / "checkpointS1.npz")
+    assert not meta["finished"] and meta["generation"] > 0
+    proc = run("train", "--resume", out, "-q", "-w", resume_workers)
+    assert proc.returncode == 0, proc.stderr
+    outputs_equal(out, reference)
+    assert load_checkpoint(out / "checkpointS1.npz")[0]["finished"]
+
+
+def test_resume_of_a_finished_run_changes_nothing(tmp_path, uninterrupted):
+    config, reference = uninterrupted
+    out = tmp_path / "out"
+    assert run("train", "-f", config, "-d", out, "--maxmsteps", 0.05, "-q").returncode == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    proc = run("train", "--resume", out)
+    assert proc.returncode == 0 and "already finished" in proc.stdout
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_periodic_checkpoint_resumes_after_a_crash(tmp_path, uninterrupted):
+    """A killed run (no chance to write anything) resumes from its last periodic checkpoint."""
+    config, reference = uninterrupted
+    out = tmp_path / "out"
+    proc = start("train", "-f", config, "-d", out, "--maxmsteps", BUDGET, "-q")
+    deadline = time.monotonic() + 60
+    while not (out / "checkpointS1.npz").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    proc.kill()
+    proc.wait()
+    assert load_checkpoint(out / "checkpointS1.npz")[0]["generation"] % 10 == 0  # checkpointeach = 10
+    assert run("train", "--resume", out, "-q", "-w", 2).returncode == 0
+    outputs_equal(out, reference)
+
+
+def test_killed_rank_ends_the_job_within_30_seconds(tmp_path):
+    config = small_config(tmp_path)
+    out = tmp_path / "out"
+    proc = start("train", "-f", config, "-d", out, "--maxmsteps", 200, "-q", "-w", 2)
+    deadline = time.monotonic() + 60
+    while not (out / "checkpointS1.npz").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    ranks = subprocess.run(["pgrep", "-f", f"evoseed train -f {config} -d {out}"], capture_output=True, text=True)
+    children = [int(p) for p in ranks.stdout.split() if int(p) != proc.pid]
+    assert len(children) >= 2, ranks.stdout  # the two ranks (the launcher's command line differs)
+    os.kill(children[-1], signal.SIGKILL)
+    killed = time.monotonic()
+    proc.communicate(timeout=60)
+    assert time.monotonic() - killed < 30
+    assert proc.returncode != 0
+    time.sleep(0.5)
+    left = subprocess.run(["pgrep", "-f", f"-d {out}"], capture_output=True, text=True).stdout.split()
+    assert left == [], "processes left behind"
+    meta, _ = load_checkpoint(out / "checkpointS1.npz")
+    assert not meta["finished"]
+
+
+def test_incompatible_config_is_refused_naming_the_key(tmp_path):
+    config = small_config(tmp_path)
+    out = tmp_path / "out"
+    assert run("train", "-f", config, "-d", out, "--maxmsteps", 0.05, "-q").returncode == 0
+    other = small_config(tmp_path, pairs=9, name="other.ini")
+    proc = run("train", "--resume", out, "-f", other)
+    assert proc.returncode == 2
+    assert "sampleSize" in proc.stderr or "pairs" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    # the budget may change: a longer budget continues the finished run
+    longer = run("train", "--resume", out, "--maxmsteps", 0.1, "-q")
+    assert longer.returncode == 0, longer.stderr
+    assert load_checkpoint(out / "checkpointS1.npz")[0]["steps"] >= 100_000
+
+
+def test_resume_of_a_folder_without_a_run(tmp_path):
+    proc = run("train", "--resume", tmp_path)
+    assert proc.returncode == 2 and "evoseed-run.json" in proc.stderr
