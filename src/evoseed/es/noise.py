@@ -117,6 +117,16 @@ class PerturbationSource:
                                            philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
         return out
 
+    def antithetic(self, generation: int, pairs: np.ndarray, centroid: np.ndarray, noise_std: float) -> np.ndarray:
+        """Rows [c + sigma eps_b, c - sigma eps_b] for each listed pair: (2 len(pairs), n)."""
+        key = _generation_key(self.seed, generation)
+        pairs = np.asarray(pairs, dtype=np.int64)
+        out = np.empty((2 * len(pairs), self.nparams))
+        philox.fill_antithetic(np.uint64(key[0]), np.uint64(key[1]), pairs, np.ascontiguousarray(centroid, dtype=np.float64),
+                               float(noise_std), out, self._buffer, philox.ZIG_K, philox.ZIG_W, philox.ZIG_F,
+                               philox.ZIG_R)
+        return out
+
     def quantized_sum(self, generation: int, pairs: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """sum_j round(weights[j] * eps_{pairs[j]} * 2**QUANTUM_BITS) as int64: exact, so partial
         sums from any split of the pairs add up to the same integers."""

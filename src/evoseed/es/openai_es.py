@@ -180,16 +180,8 @@ class OpenAIES:
         its share.
         """
         ids = self._check_pairs(pair_ids)
-        c_n = self.state.centroid
-        generation = self.state.generation + 1
-        eps_bn = np.empty((len(ids), self.nparams))
-        for row, b in enumerate(ids):
-            eps_bn[row] = self._noise.pair(generation, b)
-        step_bn = self.noise_std * eps_bn
-        x_kn = np.empty((2 * len(ids), self.nparams), dtype=np.float64)
-        x_kn[0::2] = c_n + step_bn
-        x_kn[1::2] = c_n - step_bn
-        return x_kn
+        return self._noise.antithetic(self.state.generation + 1, np.array(ids, dtype=np.int64), self.state.centroid,
+                                      self.noise_std)
 
     def ask(self) -> np.ndarray:
         """All 2B candidates of the generation about to run, in candidate order: (2B, n)."""

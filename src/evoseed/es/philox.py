@@ -225,3 +225,20 @@ def accumulate_quantized_normals(k0, k1, pairs, weights, out_int, buf, scale, zk
         w = weights[j]
         for i in range(n):
             out_int[i] += np.int64(math.floor(w * tmp[i] * scale + 0.5))
+
+
+@njit(cache=True)
+def fill_antithetic(k0, k1, pairs, centroid, noise_std, out_kn, buf, zk, zw, zf, zr):
+    """out_kn[2j] = c + sigma * eps_{pairs[j]}, out_kn[2j + 1] = c - sigma * eps_{pairs[j]}.
+
+    The candidates of a rank's pairs in one compiled pass (the same operations, so the same
+    numbers, as building them from :func:`fill_normals` in numpy).
+    """
+    n = centroid.shape[0]
+    eps = np.empty(n)
+    for j in range(pairs.shape[0]):
+        _normals_into(eps, buf, k0, k1, np.uint64(pairs[j]), zk, zw, zf, zr, 1.0, False)
+        for i in range(n):
+            step = noise_std * eps[i]
+            out_kn[2 * j, i] = centroid[i] + step
+            out_kn[2 * j + 1, i] = centroid[i] - step
