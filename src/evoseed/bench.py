@@ -19,6 +19,7 @@ from evoseed.es import noise
 from evoseed.kernel import DoublePoleKernel
 from evoseed.policies import LSTM
 from evoseed.rollout import run_double_pole_episodes
+from evoseed.schedule import SPLITS, split_episodes
 from evoseed.task import episode_states
 
 
@@ -66,14 +67,18 @@ def _read_log(path: Path) -> dict[str, np.ndarray]:
     return {name: np.atleast_1d(data[name]) for name in data.dtype.names}
 
 
-def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: int = 1, cores: int | None = None) -> dict:
+def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: int = 1, cores: int | None = None,
+                split: str | None = None, repeat: int = 1) -> dict:
     """Whole ``evoseed train`` runs at several rank counts, one after the other, in this session.
 
     For each: wall time, speedup and efficiency against 1 rank, per-generation time split on rank 0
     (evaluation, waiting for the slowest rank, communication, noise, update), idle share of the
     early, middle and late thirds of the run, and bytes sent per generation per rank, next to what
     a design that broadcasts the parameter vector every generation would send. Rank counts above
-    the core count are oversubscribed: reported, not judged.
+    the core count are oversubscribed: reported, not judged. With ``repeat`` > 1 the rank counts
+    are run in turn that many times (1, 2, ..., 1, 2, ...) and the run with the median wall time
+    of each count is reported, so that a burst of load from a neighbour on a shared machine does
+    not decide a ratio.
     """
     import os
     import subprocess
@@ -81,42 +86,37 @@ def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: 
     import tempfile
 
     from evoseed.config import load_config
-    from evoseed.schedule import SPLITS, split_episodes
     from evoseed.task import Task
 
+    from dataclasses import replace
+
     cfg = load_config(config)
+    if split is not None:
+        cfg = replace(cfg, adapt=replace(cfg.adapt, split=split))
     task = Task(cfg)
     cores = cores or os.cpu_count() or 1
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        if split is not None:  # run a copy of the config with the split set
+            config = str(Path(tmp) / Path(config).name)
+            Path(config).write_text(cfg.to_ini())
         warm = [sys.executable, "-m", "evoseed", "train", "-f", config, "-d", f"{tmp}/warm", "--maxmsteps", "0.01", "-q"]
         subprocess.run(warm, check=True)  # numba caches loaded/compiled outside the timings
+        by_ranks: dict[int, list[dict]] = {n: [] for n in ranks}
+        for attempt in range(repeat):
+            for n in ranks:
+                outdir = Path(tmp) / f"w{n}-{attempt}"
+                command = [sys.executable, "-m", "evoseed", "train", "-f", config, "-s", str(seed), "-d", str(outdir),
+                           "--maxmsteps", str(maxmsteps), "-w", str(n), "-q"]
+                start = time.perf_counter()
+                subprocess.run(command, check=True)
+                wall = time.perf_counter() - start
+                by_ranks[n].append(_train_row(outdir, seed, n, wall, cores, cfg, task))
         for n in ranks:
-            outdir = Path(tmp) / f"w{n}"
-            command = [sys.executable, "-m", "evoseed", "train", "-f", config, "-s", str(seed), "-d", str(outdir),
-                       "--maxmsteps", str(maxmsteps), "-w", str(n), "-q"]
-            start = time.perf_counter()
-            subprocess.run(command, check=True)
-            wall = time.perf_counter() - start
-            log = _read_log(outdir / f"S{seed}.csv")
-            stats = (outdir / f"statS{seed}.npy").read_bytes()
-            gens = len(log["generation"])
-            thirds = np.array_split(np.arange(gens), 3)
-            shares = SPLITS["episodes"](cfg.adapt.pairs, cfg.policy.ntrials, n)
-            gen_blocks = split_episodes(cfg.policy.nttrials, n)
-            sent_values = np.mean([s.size + 3 + len(b) + 2 for s, b in zip(shares, gen_blocks)])
-            rows.append({
-                "ranks": n, "oversubscribed": n > cores, "wall_s": wall, "generations": gens,
-                "steps": int(log["steps"][-1]),
-                "per_generation_ms": {k: 1e3 * float(log[f"{k}_s"].mean())
-                                      for k in ("evaluate", "wait", "comm", "noise", "update")},
-                "generation_ms": 1e3 * float(log["seconds"].mean()),
-                "idle_share_thirds": [float(np.average(log["idle_share"][t], weights=log["seconds"][t])) for t in thirds],
-                "idle_share": float(np.average(log["idle_share"], weights=log["seconds"])),
-                "bytes_sent_per_generation_per_rank": 8 * sent_values,
-                "broadcast_design_bytes_per_generation_per_worker": 8 * task.nparams + 8 * (2 * cfg.adapt.pairs) / n,
-                "_stats": stats,
-            })
+            runs = sorted(by_ranks[n], key=lambda r: r["wall_s"])
+            row = runs[len(runs) // 2]
+            row["wall_s_all"] = [r["wall_s"] for r in by_ranks[n]]
+            rows.append(row)
     base = rows[0]["wall_s"] if rows and rows[0]["ranks"] == 1 else None
     identical = all(r["_stats"] == rows[0]["_stats"] for r in rows)
     for r in rows:
@@ -124,7 +124,8 @@ def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: 
         if base is not None:
             r["speedup"] = base / r["wall_s"]
             r["efficiency"] = base / r["wall_s"] / min(r["ranks"], cores) if r["ranks"] <= cores else None
-    return {"config": config, "maxmsteps": maxmsteps, "cores": cores, "runs": rows, "identical_stats": identical}
+    return {"config": config, "maxmsteps": maxmsteps, "cores": cores, "split": cfg.adapt.split, "repeat": repeat, "runs": rows,
+            "identical_stats": identical}
 
 
 WIDE_CONFIG = """[ADAPT]
@@ -193,8 +194,32 @@ def _print_large(result: dict, out) -> None:
             f"{r['comm_ms']:6.1f} {r['noise_ms']:6.1f} {r['update_ms']:6.1f} | {r['bytes_sent_per_generation_per_rank']:12.0f}")
 
 
+def _train_row(outdir: Path, seed: int, n: int, wall: float, cores: int, cfg, task) -> dict:
+    from evoseed.schedule import SPLITS, split_episodes
+
+    log = _read_log(outdir / f"S{seed}.csv")
+    gens = len(log["generation"])
+    thirds = np.array_split(np.arange(gens), 3)
+    used = cfg.adapt.split if cfg.adapt.split != "auto" else "episodes"
+    shares = SPLITS[used](cfg.adapt.pairs, cfg.policy.ntrials, n)
+    gen_blocks = split_episodes(cfg.policy.nttrials, n)
+    sent_values = np.mean([s.size + 3 + len(b) + 2 for s, b in zip(shares, gen_blocks)])
+    return {
+        "ranks": n, "oversubscribed": n > cores, "wall_s": wall, "generations": gens,
+        "steps": int(log["steps"][-1]),
+        "per_generation_ms": {k: 1e3 * float(log[f"{k}_s"].mean()) for k in ("evaluate", "wait", "comm", "noise", "update")},
+        "generation_ms": 1e3 * float(log["seconds"].mean()),
+        "idle_share_thirds": [float(np.average(log["idle_share"][t], weights=log["seconds"][t])) for t in thirds],
+        "idle_share": float(np.average(log["idle_share"], weights=log["seconds"])),
+        "bytes_sent_per_generation_per_rank": 8 * sent_values,
+        "broadcast_design_bytes_per_generation_per_worker": 8 * task.nparams + 8 * (2 * cfg.adapt.pairs) / n,
+        "_stats": (outdir / f"statS{seed}.npy").read_bytes(),
+    }
+
+
 def _print_train(result: dict, out) -> None:
-    out(f"evoseed train {result['config']} to {result['maxmsteps']} M steps, {result['cores']} cores; "
+    out(f"evoseed train {result['config']} to {result['maxmsteps']} M steps, {result['cores']} cores, split "
+        f"{result['split']}, median of {result['repeat']} run(s) a rank count; "
         f"statS identical for all rank counts: {result['identical_stats']}")
     out("ranks  wall s  speedup  effic.  gen ms | eval   wait   comm  noise update (ms/gen) | idle early/mid/late  "
         "| bytes/gen/rank  (broadcast design)")
@@ -209,13 +234,13 @@ def _print_train(result: dict, out) -> None:
 
 
 def run_bench(what: str, as_json: bool = False, out=print, config: str | None = None, ranks=(1, 2, 4, 8),
-              maxmsteps: float = 20.0) -> dict:
+              maxmsteps: float = 20.0, split: str | None = None, repeat: int = 1) -> dict:
     if what == "large":
         result = bench_large(ranks=max(ranks) if ranks != (1, 2, 4, 8) else 2)
         _print_large(result, out)
     elif what == "train":
         result = bench_train(config or str(Path(__file__).resolve().parents[2] / "configs" / "ErDpole.ini"),
-                             ranks=ranks, maxmsteps=maxmsteps)
+                             ranks=ranks, maxmsteps=maxmsteps, split=split, repeat=repeat)
         _print_train(result, out)
     elif what == "rollout":
         result = bench_rollout()

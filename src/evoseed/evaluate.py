@@ -75,7 +75,7 @@ class GenerationEvaluator:
     rank builds, evaluates and sums the noise of its own pairs only.
     """
 
-    def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared"):
+    def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared", split: str = "auto"):
         config = task.config
         self.task = task
         self.seed = seed
@@ -85,7 +85,11 @@ class GenerationEvaluator:
         self.nttrials = config.policy.nttrials
         self.same_conditions = bool(config.adapt.sameenvcond)
         self.noise_mode = noise_mode
-        self.shares = SPLITS["pairs" if noise_mode == "reduce" else "episodes"](self.pairs, self.ntrials, comm.size)
+        if split == "auto":
+            split = "pairs" if noise_mode == "reduce" else "episodes"
+        assert not (noise_mode == "reduce" and split != "pairs"), "checked by train._setup"
+        self.split = split
+        self.shares = SPLITS[split](self.pairs, self.ntrials, comm.size)
         self.mine = self.shares[comm.rank]
         self.sample_counts = [s.size + 3 for s in self.shares]  # + steps, compute seconds, stop flag
         # row of each genotype index (candidate c, centroid 2B) in this rank's parameter table

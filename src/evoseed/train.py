@@ -133,7 +133,7 @@ class Run:
         self.es = OpenAIES(self.task.initial_params(seed), pairs=a.pairs, noise_std=a.noise_std,
                            stepsize=a.stepsize, wdecay=bool(a.wdecay), seed=seed)
         self.noise_mode = resolve_noise_mode(a.noise_mode, self.task.nparams)
-        self.evaluator = GenerationEvaluator(self.task, seed, comm, self.noise_mode)
+        self.evaluator = GenerationEvaluator(self.task, seed, comm, self.noise_mode, a.split)
         self.max_steps = a.maxsteps_total
         self.max_generations = max_generations
         self.stats: list[list[float]] = []
@@ -347,7 +347,10 @@ def _setup(config_path: str | None, outdir: str, comm, maxmsteps: float | None, 
         config = override_budget(load_config(config_path), maxmsteps)
         manifest = {"config": Path(config.path).name, "seed": seed, "replications": replications,
                     "maxmsteps": maxmsteps, "max_generations": max_generations}
-    Task(config)  # validates the environment and the network now, not mid-run
+    task = Task(config)  # validates the environment and the network now, not mid-run
+    if resolve_noise_mode(config.adapt.noise_mode, task.nparams) == "reduce" and config.adapt.split == "episodes":
+        raise EvoseedError(f"{config.path}: [ADAPT] split = episodes does not go with noise_mode = reduce "
+                           f"(in reduce mode a rank sums the noise of its own pairs: use split = pairs or auto)")
     if comm.rank == 0:
         ensure_output_dir(out)
         if not resume:
