@@ -187,12 +187,53 @@ def network_step(spec, p, x, hidden, cell, output, h_prev, out_prev):
 
 
 @njit(cache=True, error_model="numpy")
-def rollout_episodes(constants, obs_index, obs_scale, spec, params, initial_states, max_steps,
-                     returns_out, steps_out):
-    """Run one genotype from each initial state (E, 6); write per-episode return and steps.
+def _episode(constants, obs_index, obs_scale, spec, params, packed, start_state, max_steps,
+             state, obs, x, hidden, cell, output, h_prev, out_prev, z):
+    """One episode from ``start_state`` (6,); returns (return, steps). Buffers are the caller's.
 
     An episode earns 1 per step that ends inside the limits, 0 for the failing step, and stops
-    at failure or after ``max_steps`` steps; the failing step is counted in ``steps_out``.
+    at failure or after ``max_steps`` steps; the failing step is counted in the steps.
+    """
+    I = spec[S_INPUTS]
+    clip = spec[S_CLIP]
+    is_lstm = spec[S_ARCH] == ARCH_LSTM
+    for i in range(6):
+        state[i] = start_state[i]
+    hidden[:] = 0.0
+    cell[:] = 0.0
+    output[:] = 0.0
+    total = 0.0
+    t = 0
+    while t < max_steps:
+        physics.observe(state, obs_index, obs_scale, obs)
+        for i in range(I):
+            v = obs[i]
+            if clip:
+                if v < -CLIP_VALUE:
+                    v = -CLIP_VALUE
+                elif v > CLIP_VALUE:
+                    v = CLIP_VALUE
+            x[i] = np.float64(v)
+        if is_lstm:
+            lstm_step(spec, params, packed, x, hidden, cell, output, z, out_prev)
+        else:
+            network_step(spec, params, x, hidden, cell, output, h_prev, out_prev)
+        action = np.float64(np.float32(output[0]))
+        physics.step_state(constants, action, state)
+        t += 1
+        if physics.failed(constants, state):
+            break
+        total += 1.0
+    return total, t
+
+
+@njit(cache=True, error_model="numpy")
+def rollout_items(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_genotype, item_state,
+                  max_steps, returns_out, steps_out):
+    """Evaluate work items: item i runs genotype ``item_genotype[i]`` from state ``item_state[i]``.
+
+    The one rollout loop of the kernel (the others call it). Work buffers are allocated once, and
+    a genotype's LSTM weights are re-packed only when the genotype changes from one item to the next.
     """
     I, H, O = spec[S_INPUTS], spec[S_HIDDENS], spec[S_OUTPUTS]
     state = np.empty(6)
@@ -203,71 +244,19 @@ def rollout_episodes(constants, obs_index, obs_scale, spec, params, initial_stat
     output = np.empty(max(O, 1))
     h_prev = np.empty(max(H, 1))
     out_prev = np.empty(max(O, 1))
-    clip = spec[S_CLIP]
+    z = np.empty(max(4 * H, 1))
     is_lstm = spec[S_ARCH] == ARCH_LSTM
     packed = np.empty((I + H, 4 * H)) if is_lstm else np.empty((1, 1))
-    z = np.empty(max(4 * H, 1))
-    if is_lstm:
-        pack_lstm(spec, params, packed)
-    for e in range(initial_states.shape[0]):
-        for i in range(6):
-            state[i] = initial_states[e, i]
-        hidden[:] = 0.0
-        cell[:] = 0.0
-        output[:] = 0.0
-        total = 0.0
-        t = 0
-        while t < max_steps:
-            physics.observe(state, obs_index, obs_scale, obs)
-            for i in range(I):
-                v = obs[i]
-                if clip:
-                    if v < -CLIP_VALUE:
-                        v = -CLIP_VALUE
-                    elif v > CLIP_VALUE:
-                        v = CLIP_VALUE
-                x[i] = np.float64(v)
-            if is_lstm:
-                lstm_step(spec, params, packed, x, hidden, cell, output, z, out_prev)
-            else:
-                network_step(spec, params, x, hidden, cell, output, h_prev, out_prev)
-            action = np.float64(np.float32(output[0]))
-            physics.step_state(constants, action, state)
-            t += 1
-            if physics.failed(constants, state):
-                break
-            total += 1.0
-        returns_out[e] = total
-        steps_out[e] = t
-
-
-@njit(cache=True, error_model="numpy")
-def rollout_batch(constants, obs_index, obs_scale, spec, params_kn, initial_states_ke6, max_steps,
-                  returns_ke, steps_ke):
-    """Evaluate K genotypes (K, N), genotype k from its own initial states (K, E, 6)."""
-    for k in range(params_kn.shape[0]):
-        rollout_episodes(constants, obs_index, obs_scale, spec, params_kn[k], initial_states_ke6[k],
-                         max_steps, returns_ke[k], steps_ke[k])
-
-
-@njit(cache=True, error_model="numpy")
-def rollout_items(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_genotype, item_state,
-                  max_steps, returns_out, steps_out):
-    """Evaluate work items: item i runs genotype ``item_genotype[i]`` from state ``item_state[i]``.
-
-    The finest grain of work a rank can be given (one episode), so a schedule can spread every
-    candidate's episodes over the ranks.
-    """
-    one = np.empty((1, 6))
-    ret = np.empty(1)
-    st = np.empty(1, dtype=np.int64)
+    packed_for = -1
     for i in range(item_genotype.shape[0]):
-        for j in range(6):
-            one[0, j] = states_s6[item_state[i], j]
-        rollout_episodes(constants, obs_index, obs_scale, spec, params_kn[item_genotype[i]], one, max_steps,
-                         ret, st)
-        returns_out[i] = ret[0]
-        steps_out[i] = st[0]
+        g = item_genotype[i]
+        if is_lstm and g != packed_for:
+            pack_lstm(spec, params_kn[g], packed)
+            packed_for = g
+        total, t = _episode(constants, obs_index, obs_scale, spec, params_kn[g], packed, states_s6[item_state[i]],
+                            max_steps, state, obs, x, hidden, cell, output, h_prev, out_prev, z)
+        returns_out[i] = total
+        steps_out[i] = t
 
 
 class DoublePoleKernel:
@@ -292,11 +281,8 @@ class DoublePoleKernel:
         states = np.ascontiguousarray(initial_states_e6, dtype=np.float64)
         assert params_n.shape == (self.nparams,), (params_n.shape, self.nparams)
         assert states.ndim == 2 and states.shape[1] == 6, states.shape
-        returns = np.empty(states.shape[0])
-        steps = np.empty(states.shape[0], dtype=np.int64)
-        rollout_episodes(self.constants, self.obs_index, self.obs_scale, self.spec, params_n, states,
-                         self.max_steps, returns, steps)
-        return returns, steps
+        E = states.shape[0]
+        return self.items(params_n[None, :], states, np.zeros(E, dtype=np.int64), np.arange(E))
 
     def items(self, params_kn: np.ndarray, states_s6: np.ndarray, item_genotype: np.ndarray,
               item_state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -330,9 +316,6 @@ class DoublePoleKernel:
         if states.ndim == 2:
             states = np.broadcast_to(states, (K,) + states.shape)
         assert states.shape[0] == K and states.shape[2] == 6, states.shape
-        states = np.ascontiguousarray(states)
-        returns = np.empty(states.shape[:2])
-        steps = np.empty(states.shape[:2], dtype=np.int64)
-        rollout_batch(self.constants, self.obs_index, self.obs_scale, self.spec, params_kn, states,
-                      self.max_steps, returns, steps)
-        return returns, steps
+        E = states.shape[1]
+        returns, steps = self.items(params_kn, states.reshape(-1, 6), np.repeat(np.arange(K), E), np.arange(K * E))
+        return returns.reshape(K, E), steps.reshape(K, E)
