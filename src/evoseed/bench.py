@@ -200,7 +200,7 @@ def _train_row(outdir: Path, seed: int, n: int, wall: float, cores: int, cfg, ta
     log = _read_log(outdir / f"S{seed}.csv")
     gens = len(log["generation"])
     thirds = np.array_split(np.arange(gens), 3)
-    used = cfg.adapt.split if cfg.adapt.split != "auto" else "episodes"
+    used = cfg.adapt.split if cfg.adapt.split != "auto" else "pairs"
     shares = SPLITS[used](cfg.adapt.pairs, cfg.policy.ntrials, n)
     gen_blocks = split_episodes(cfg.policy.nttrials, n)
     sent_values = np.mean([s.size + 3 + len(b) + 2 for s, b in zip(shares, gen_blocks)])

@@ -70,9 +70,10 @@ def resolve_noise_mode(mode: str, nparams: int) -> str:
 class GenerationEvaluator:
     """Evaluates the samples, the centroid and the generalisation test of a run on this rank.
 
-    ``noise_mode`` ``shared`` shares out single episodes (:func:`~evoseed.schedule.split_by_episodes`,
-    the best balance; every rank builds every candidate); ``reduce`` shares out whole pairs, so a
-    rank builds, evaluates and sums the noise of its own pairs only.
+    ``split`` ``pairs`` (the default, and the one ``noise_mode = reduce`` needs) gives each rank whole
+    pairs, so it builds only its own candidates; ``episodes`` deals out single episodes. Measured on
+    configs/ErDpole.ini to 1e8 steps on 2 ranks (README.md): idle shares of 1-3% either way, and
+    ``pairs`` a few ms a generation faster (half the candidates to build).
     """
 
     def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared", split: str = "auto"):
@@ -85,8 +86,8 @@ class GenerationEvaluator:
         self.nttrials = config.policy.nttrials
         self.same_conditions = bool(config.adapt.sameenvcond)
         self.noise_mode = noise_mode
-        if split == "auto":
-            split = "pairs" if noise_mode == "reduce" else "episodes"
+        if split == "auto":  # measured: pairs waits no longer than episodes and builds half the candidates
+            split = "pairs"
         assert not (noise_mode == "reduce" and split != "pairs"), "checked by train._setup"
         self.split = split
         self.shares = SPLITS[split](self.pairs, self.ntrials, comm.size)

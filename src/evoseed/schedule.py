@@ -5,12 +5,13 @@ depends on keys alone (:mod:`evoseed.es.noise`), so the run is the same for any 
 The unit of work is one episode of one genotype (an *item*); genotype index ``c < 2B`` is
 candidate c (pair c // 2, sign c % 2), ``c = 2B`` the centroid.
 
-- :func:`split_by_episodes` (the default): items dealt round-robin, episodes rotated. Every rank
+- :func:`split_by_episodes`: items dealt round-robin, episodes rotated. Every rank
   gets about E / size episodes of *every* candidate, with alternating initial states, so neither a
   long-lived candidate nor a hard initial state lands on one rank alone. Every rank builds every
   candidate (cheap for small networks).
-- :func:`split_by_pairs`: pair b goes whole to rank b mod size, the centroid's episodes one by one
-  to the least-loaded rank. A rank builds only its own candidates: the split for large networks.
+- :func:`split_by_pairs` (the default): pair b goes whole to rank b mod size, the centroid's
+  episodes one by one to the least-loaded rank. A rank builds only its own candidates; measured,
+  it waits no longer than the episode split (README.md, performance).
 """
 
 from __future__ import annotations
