@@ -146,7 +146,7 @@ out_type = 2
 """
 
 
-def bench_large(sizes=(541, 10**4, 10**5, 10**6), ranks: int = 2, pairs: int = 50, generations: int = 4,
+def bench_large(sizes=(541, 10**4, 10**5, 10**6), ranks: int = 2, pairs: int = 50, generations: int = 8,
                 maxsteps: int = 10) -> dict:
     """Time per generation of the ``shared`` and ``reduce`` noise modes for wide feed-forward policies.
 

@@ -53,7 +53,7 @@ def _split_wait(exchange: float, compute_r: np.ndarray, rank: int) -> tuple[floa
 
 #: ``noise_mode = auto`` picks ``reduce`` from this many parameters on (a property of the
 #: config, never of the number of ranks, so that the run stays the same for any number of ranks).
-REDUCE_FROM_NPARAMS = 20_000
+REDUCE_FROM_NPARAMS = 500_000
 #: candidates are built and evaluated in chunks of at most this many bytes of parameters
 CANDIDATE_BYTES = 128 * 2**20
 

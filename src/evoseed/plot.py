@@ -27,13 +27,12 @@ import math
 import os
 import pickle
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from evoseed.errors import EvoseedError
-from evoseed.io.files import load_stats
+from evoseed.io.files import OutputError, atomic_output, load_stats
 
 __all__ = ["plot_runs", "load_run", "step_marks", "value_at_mark", "curve_band", "PlotError"]
 
@@ -275,20 +274,10 @@ def _draw(curves: list[tuple[dict, dict[int, np.ndarray], str, float]], log_x: b
     fig.suptitle(title)
     fmt = out_file.suffix.lower().lstrip(".")
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{out_file.name}.", suffix=out_file.suffix, dir=out_file.parent)
-    except OSError as err:
-        raise PlotError(f"{out_file}: cannot write there ({err.strerror or err})") from None
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format=fmt)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; give it the usual mode
-        os.replace(tmp, out_file)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        with atomic_output(out_file) as tmp:
+            fig.savefig(tmp, format=fmt)
+    except OutputError as err:
+        raise PlotError(str(err)) from None
 
 
 def plot_runs(outdir: str | os.PathLike, out_file: str | os.PathLike | None = None,

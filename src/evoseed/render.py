@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +30,7 @@ from evoseed.envs.double_pole import DoublePole
 from evoseed.envs.physics import PoleConstants
 from evoseed.errors import EvoseedError
 from evoseed.es import noise
-from evoseed.io.files import load_genotype
+from evoseed.io.files import OutputError, atomic_output, load_genotype
 from evoseed.task import Task, episode_states
 
 __all__ = ["render_episodes", "record_episode", "pole_tips", "frame_indices", "RenderError"]
@@ -304,26 +303,16 @@ def _write(out_file: Path, kind: str, frames, constants, title: str, fps: float,
     scene = _Scene(fig, constants, title)
     fig.tight_layout()
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{out_file.stem}.", suffix=out_file.suffix, dir=out_file.parent)
-        os.close(fd)
-    except OSError as err:
-        raise RenderError(f"{out_file}: cannot write there ({err.strerror or err})") from None
-    try:
-        if kind == "gif":
-            images = _gif_frames(scene, fig, frames)
-            images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
-                           duration=round(1000.0 / fps), loop=0)
-        else:
-            writer = animation.FFMpegWriter(fps=fps)
-            with writer.saving(fig, tmp, dpi):
-                for _, state, caption, colour in frames:
-                    scene.update(state, caption, colour)
-                    writer.grab_frame()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes the file private; give it the usual mode
-        os.replace(tmp, out_file)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        with atomic_output(out_file) as tmp:
+            if kind == "gif":
+                images = _gif_frames(scene, fig, frames)
+                images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
+                               duration=round(1000.0 / fps), loop=0)
+            else:
+                writer = animation.FFMpegWriter(fps=fps)
+                with writer.saving(fig, tmp, dpi):
+                    for _, state, caption, colour in frames:
+                        scene.update(state, caption, colour)
+                        writer.grab_frame()
+    except OutputError as err:
+        raise RenderError(str(err)) from None

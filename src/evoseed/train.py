@@ -256,9 +256,6 @@ class Run:
                                   exit_code=128 + (self.stop.signum or signal.SIGTERM))
         seconds = time.perf_counter() - start
         runtime = self.elapsed_before + seconds
-        if os.environ.get("EVOSEED_DEBUG_TIMINGS"):
-            import sys
-            print(f"rank {self.comm.rank}: " + ", ".join(f"{k} {v:.2f}" for k, v in self.total_timings.items()), file=sys.stderr)
         if self.is_root:
             self.save(runtime)
             self.checkpoint(runtime, finished=True)
