@@ -126,16 +126,42 @@ def main(argv: list[str] | None = None) -> int:
                 ranks = tuple(int(r) for r in args.ranks.split(","))
             except ValueError:
                 raise EvoseedError(f"--ranks {args.ranks!r}: expected comma-separated integers, e.g. 1,2,4") from None
+            _check_bench_arguments(args, ranks)  # before any benchmark starts, not in its 10th run
             run_bench(args.what, as_json=args.json, config=args.config, ranks=ranks, maxmsteps=args.maxmsteps,
                       split=args.split, repeat=args.repeat)
     except EvoseedError as err:
         if not err.quiet:  # a copy of an error every MPI rank raised: rank 0 speaks for all
-            print(f"evoseed: error: {err}", file=sys.stderr)
+            print(f"evoseed: error: {_one_line(str(err))}", file=sys.stderr)
         return err.exit_code
     except KeyboardInterrupt:
         print("evoseed: interrupted", file=sys.stderr)
         return 130
     return 0
+
+
+def _one_line(message: str) -> str:
+    """``message`` with its line breaks escaped: a file name may hold one, and an error is one line."""
+    return "".join(c.encode("unicode_escape").decode("ascii") if c in _LINE_BREAKS else c for c in message)
+
+
+_LINE_BREAKS = frozenset("\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029")  # what str.splitlines() breaks on
+
+
+def _check_bench_arguments(args, ranks: tuple[int, ...]) -> None:
+    """``bench``'s numbers, checked up front (a bad one would otherwise fail inside a benchmark run)."""
+    import math
+
+    from evoseed.train import check_worker_count
+
+    if not ranks or min(ranks) < 1:
+        raise EvoseedError(f"--ranks {args.ranks!r}: rank counts must be positive integers, e.g. 1,2,4")
+    try:
+        check_worker_count(max(ranks))  # each benchmark run is an evoseed train -w RANKS
+    except EvoseedError as err:
+        raise EvoseedError(f"--ranks {args.ranks!r}: {err}") from None
+    m = args.maxmsteps
+    if not (math.isfinite(m) and math.isfinite(m * 1e6) and round(m * 1e6) >= 1):
+        raise EvoseedError(f"--maxmsteps {m}: expected a number > 0 (millions of steps, at least 1e-06)")
 
 
 def _train(args, argv: list[str]) -> int:

@@ -345,6 +345,11 @@ def _setup(config_path: str | None, outdir: str, comm, maxmsteps: float | None, 
         manifest = {"config": Path(config.path).name, "seed": seed, "replications": replications,
                     "maxmsteps": maxmsteps, "max_generations": max_generations}
     task = Task(config)  # validates the environment and the network now, not mid-run
+    if resume:  # every checkpoint must fit before anything is written
+        for r in range(int(manifest["replications"])):
+            path = checkpoint_path(out, int(manifest["seed"]) + r)
+            if path.exists():
+                load_fitting_checkpoint(path, config, task.nparams)
     if resolve_noise_mode(config.adapt.noise_mode, task.nparams) == "reduce" and config.adapt.split == "episodes":
         raise EvoseedError(f"{config.path}: [ADAPT] split = episodes does not go with noise_mode = reduce "
                            f"(in reduce mode a rank sums the noise of its own pairs: use split = pairs or auto)")
@@ -419,6 +424,15 @@ def train(config_path: str | None, seed: int = 1, replications: int = 1, outdir:
     return summaries
 
 
+def load_fitting_checkpoint(path: Path, config: Config, nparams: int):
+    """A checkpoint that this config may continue: same run-defining keys (named if not), same size."""
+    meta, arrays = load_checkpoint(path)
+    check_compatible(path, meta["config_ini"], config)
+    if arrays["centroid"].shape != (nparams,):
+        raise CheckpointError(f"{path}: holds {arrays['centroid'].size} parameters; the config's network has {nparams}")
+    return meta, arrays
+
+
 def _resume_seed(run: Run, comm, out) -> str:
     """Load this seed's checkpoint into ``run`` if there is one: 'finished', 'resumed' or 'fresh'."""
     path = checkpoint_path(run.outdir, run.seed)
@@ -426,9 +440,7 @@ def _resume_seed(run: Run, comm, out) -> str:
     def load():
         if not path.exists():
             return None
-        meta, arrays = load_checkpoint(path)
-        check_compatible(path, meta["config_ini"], run.config)
-        return meta, arrays
+        return load_fitting_checkpoint(path, run.config, run.task.nparams)
 
     loaded = _agree_on_setup(comm, load)
     if loaded is None:

@@ -10,6 +10,7 @@ folder and is renamed over the target, so a crash never leaves a half-written fi
 from __future__ import annotations
 
 import io
+import math
 import os
 import tempfile
 from contextlib import contextmanager
@@ -42,9 +43,11 @@ def atomic_output(path: str | os.PathLike):
         yield tmp
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes files private; give them the usual mode
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(err, OSError):  # e.g. a folder of that name, a full disk: one line, no traceback
+            raise OutputError(f"{path}: cannot write ({err.strerror or err})") from None
         raise
 
 
@@ -93,15 +96,9 @@ def load_genotype(path: str | os.PathLike, nparams: int) -> np.ndarray:
     if not path.is_file():
         raise GenotypeError(f"{path}: no such genotype file")
     try:
-        with open(path, "rb") as f:
-            magic = f.read(6)
-        if magic != b"\x93NUMPY":
-            raise GenotypeError(f"{path}: not a numpy .npy file (expected {nparams} float64 values saved with numpy.save)")
-        genotype = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as err:
-        raise GenotypeError(f"{path}: unreadable .npy file ({str(err).splitlines()[0][:80]})") from None
-    if genotype.dtype.kind not in "fiu":
-        raise GenotypeError(f"{path}: holds {genotype.dtype} values; expected {nparams} float64 values")
+        genotype = _load_numeric_npy(path, f"{nparams} float64 values saved with numpy.save")
+    except EvoseedError as err:
+        raise GenotypeError(str(err)) from None
     genotype = np.asarray(genotype, dtype=np.float64).reshape(-1) if genotype.ndim <= 1 else genotype
     if genotype.ndim != 1 or genotype.shape[0] != nparams:
         raise GenotypeError(f"{path}: genotype has shape {genotype.shape} ({genotype.size} values); "
@@ -111,13 +108,44 @@ def load_genotype(path: str | os.PathLike, nparams: int) -> np.ndarray:
     return genotype
 
 
+def _load_numeric_npy(path: str | os.PathLike, expected: str) -> np.ndarray:
+    """The int or float array of the ``.npy`` file at ``path``; a one-line EvoseedError otherwise.
+
+    The header is checked before ``np.load`` reads anything: np.load trusts it, and a corrupt one
+    can make it allocate terabytes (MemoryError) or hang (a zero-size dtype of 10^12 items).
+    """
+    try:
+        with open(path, "rb") as f:
+            if f.read(6) != b"\x93NUMPY":
+                raise EvoseedError(f"{path}: not a numpy .npy file (expected {expected})")
+            f.seek(0)
+            version = np.lib.format.read_magic(f)
+            if version not in ((1, 0), (2, 0)):
+                raise ValueError(f"unsupported .npy format version {version[0]}.{version[1]}")
+            fmt = np.lib.format
+            shape, _, dtype = (fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0)(f)
+            if dtype.kind not in "fiu":
+                raise EvoseedError(f"{path}: holds {dtype} values; expected {expected}")
+            if any(n < 0 for n in shape):
+                raise ValueError(f"negative dimension in shape {shape}")
+            announced, held = math.prod(shape) * dtype.itemsize, os.fstat(f.fileno()).st_size - f.tell()
+            if announced > held:
+                raise EvoseedError(f"{path}: truncated .npy file (its header announces {announced} bytes of "
+                                   f"data, the file holds {held}; expected {expected})")
+            f.seek(0)
+            return np.load(f, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as err:
+        detail = str(err).splitlines()[0][:80] if str(err) else type(err).__name__
+        raise EvoseedError(f"{path}: unreadable .npy file ({detail})") from None
+
+
 STAT_COLUMNS = ("steps", "best_fitness", "best_generalisation", "mean_sample_fitness",
                 "centroid_fitness", "best_sample_fitness")
 
 
 def load_stats(path: str | os.PathLike) -> np.ndarray:
     """A ``statS<seed>.npy`` file as a (generations, 6) array."""
-    stats = np.load(path, allow_pickle=False)
+    stats = _load_numeric_npy(path, "a statS file: 6 float64 values a generation")
     if stats.ndim != 1 or stats.size % 6:
         raise EvoseedError(f"{path}: not a statS file (expected a flat vector of 6 values a generation, "
                            f"got shape {stats.shape})")
