@@ -22,7 +22,7 @@ import numpy as np
 
 from evoseed.es import noise, philox
 from evoseed.schedule import SPLITS, split_episodes
-from evoseed.task import Task, episode_states
+from evoseed.task import Task
 
 
 @dataclass
@@ -112,15 +112,15 @@ class GenerationEvaluator:
         self.last_noise_sum_times = (0.0, 0.0)
         self.gen_blocks = split_episodes(self.nttrials, comm.size)
         self.gen_counts = [len(b) + 2 for b in self.gen_blocks]
-        self.gen_states = episode_states(seed, noise.GENERALISATION, episodes=self.nttrials)
+        self.gen_states = task.episode_conditions(seed, noise.GENERALISATION, episodes=self.nttrials)
 
     def _state_table(self, generation: int) -> tuple[np.ndarray, np.ndarray]:
         """Initial states this rank needs and, per item, the row of its state."""
         E = self.ntrials
-        centroid_states = episode_states(self.seed, noise.EPISODES, generation, episodes=E)
+        centroid_states = self.task.episode_conditions(self.seed, noise.EPISODES, generation, episodes=E)
         if self.same_conditions:
             return centroid_states, self.mine.item_episode
-        own = [episode_states(self.seed, noise.EPISODES, generation, int(b), sign, episodes=E)
+        own = [self.task.episode_conditions(self.seed, noise.EPISODES, generation, int(b), sign, episodes=E)
                for b in self.mine.pairs for sign in (0, 1)]
         table = np.concatenate(own + [centroid_states])
         return table, self._item_rows * E + self.mine.item_episode

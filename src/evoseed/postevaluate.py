@@ -10,7 +10,7 @@ from evoseed.config import load_config
 from evoseed.errors import EvoseedError
 from evoseed.es import noise
 from evoseed.io.files import load_genotype
-from evoseed.task import Task, episode_states
+from evoseed.task import Task
 
 
 def test_genotype(config_path: str, genotype_path: str, episodes: int | None = None, seed: int = 1,
@@ -29,7 +29,7 @@ def test_genotype(config_path: str, genotype_path: str, episodes: int | None = N
         raise EvoseedError(f"--episodes {episodes}: expected at least 1 episode")
     if seed < 0:
         raise EvoseedError(f"--seed {seed}: expected a non-negative integer")
-    states = episode_states(seed, noise.TEST, episodes=episodes)
+    states = task.episode_conditions(seed, noise.TEST, episodes=episodes)
     start = time.perf_counter()
     returns, steps = task.episodes(genotype, states)
     seconds = time.perf_counter() - start

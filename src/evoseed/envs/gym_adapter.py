@@ -1,0 +1,282 @@
+"""Gymnasium environments as evoseed tasks: evorobotpy's networks acting in any Box-observation env.
+
+The environment is Gymnasium's own (Python, one instance per task); the network runs compiled:
+one small numba function, :func:`act`, takes the observation and returns the action, once per
+step, with the network code of :mod:`evoseed.kernel` (so the numbers are those of
+:class:`evoseed.policies.Network.act`, the readable reference; :func:`reference_episode` is
+the plain-Python episode the fast path is tested against).
+
+Actions, as evorobotpy's ``GymPolicy`` takes them, with one documented difference:
+
+| action space          | action                                                                    |
+|-----------------------|---------------------------------------------------------------------------|
+| ``Discrete(n, start)`` | ``start + argmax(outputs)`` (ties: the lowest index)                     |
+| ``Box(low, high, (n,))`` | outputs mapped affinely onto [low, high] in every dimension whose bounds are both finite, when ``out_type`` is tanh ([-1, 1]) or logistic ([0, 1]); else the raw outputs; then clipped to [low, high] and cast to the space's dtype |
+
+evorobotpy passes the raw outputs to a Box env, which leaves for instance Pendulum's torque
+within +-1 of its +-2; the affine map lets a tanh network use the whole range. An env with
+infinite bounds (``evoseed/ErDpole-v0``) receives the raw outputs, as the kernel does.
+
+The observation reaches the network as float32 (clipped to +-5 with ``[POLICY] clip = 1``).
+An episode is ``env.reset(seed=condition)``, then steps until terminated, truncated or
+``maxsteps``; its return is the sum of the rewards and every step taken is counted. A
+non-finite observation or network output (a diverging policy or simulation) ends the episode
+with return NaN, and a non-finite reward ends it with the non-finite sum: the ES ranks
+non-finite fitness as the worst and counts it (``S<seed>.csv``).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numba import njit
+
+from evoseed.kernel import (ARCH_LSTM, CLIP_VALUE, S_ARCH, S_CLIP, S_HIDDENS, S_INPUTS, S_OUTPUTS, lstm_step,
+                            network_spec, network_step, pack_lstm)
+
+#: How a Box dimension maps a network output o onto [low, high] (row 2 of the ``bounds`` array).
+MAP_RAW, MAP_FROM_TANH, MAP_FROM_LOGISTIC = 0.0, 1.0, 2.0
+#: :func:`act`'s return codes besides a Discrete action index (>= 0; Box actions return 0).
+BAD_OUTPUT, BAD_OBSERVATION = -1, -2
+
+
+class UnsupportedSpace(ValueError):
+    """An env whose observation or action space evoseed cannot drive (one-line message)."""
+
+
+def _describe(space) -> str:
+    return " ".join(repr(space).split())[:200]
+
+
+class ActionMap:
+    """Network sizes for an env's spaces and the mapping of network outputs to actions.
+
+    ``discrete``: Discrete actions (``start`` + argmax); else a 1-D Box with ``bounds`` (3, n):
+    low, high and the map of each dimension (``MAP_*``), and ``dtype`` the space's dtype.
+    """
+
+    def __init__(self, observation_space, action_space, out_type: int):
+        obs = observation_space
+        if not isinstance(obs, spaces.Box) or len(obs.shape) > 1:
+            raise UnsupportedSpace(f"observation space {_describe(obs)} is not supported "
+                                   f"(evoseed needs a Box of at most one dimension)")
+        self.ninputs = int(np.prod(obs.shape, dtype=np.int64))
+        self.flatten = len(obs.shape) == 0
+        act = action_space
+        if isinstance(act, spaces.Discrete):
+            self.discrete = True
+            self.noutputs = int(act.n)
+            self.start = int(act.start)
+            self.bounds = np.zeros((3, 0))
+            self.dtype = np.dtype(np.int64)
+        elif isinstance(act, spaces.Box) and len(act.shape) == 1 and act.dtype in (np.float32, np.float64):
+            self.discrete = False
+            self.noutputs = int(act.shape[0])
+            self.start = 0
+            low = np.asarray(act.low, dtype=np.float64)
+            high = np.asarray(act.high, dtype=np.float64)
+            finite = np.isfinite(low) & np.isfinite(high)
+            kind = {2: MAP_FROM_TANH, 1: MAP_FROM_LOGISTIC}.get(int(out_type), MAP_RAW)
+            self.bounds = np.ascontiguousarray(np.stack([low, high, np.where(finite, kind, MAP_RAW)]))
+            self.dtype = np.dtype(act.dtype)
+        else:
+            raise UnsupportedSpace(f"action space {_describe(act)} is not supported "
+                                   f"(evoseed needs Discrete or a 1-D float32/float64 Box)")
+        if self.ninputs < 1 or self.noutputs < 1:
+            raise UnsupportedSpace(f"spaces {_describe(obs)} -> {_describe(act)} give a network "
+                                   f"with no inputs or no outputs")
+
+    def action(self, outputs_f32: np.ndarray):
+        """The action for float32 network outputs (the reference of :func:`act`), or None if they
+        are not all finite."""
+        o = np.asarray(outputs_f32, dtype=np.float32)
+        if not np.all(np.isfinite(o)):
+            return None
+        if self.discrete:
+            return self.start + int(np.argmax(o))  # argmax: the first of equal maxima
+        out = np.empty(self.noutputs, dtype=self.dtype)
+        for k in range(self.noutputs):
+            low, high, kind = self.bounds[:, k]
+            a = float(o[k])
+            if kind == MAP_FROM_TANH:
+                a = low + (a + 1.0) * 0.5 * (high - low)
+            elif kind == MAP_FROM_LOGISTIC:
+                a = low + a * (high - low)
+            out[k] = min(max(a, low), high)
+        return out
+
+
+@njit(cache=True, error_model="numpy")
+def act(spec, params, packed, obs, work, discrete, bounds, action):
+    """One network step on ``obs`` and the action it takes.
+
+    ``work`` holds the network's state and scratch (see :func:`work_size`; zero it at each
+    episode start). Returns the Discrete action index (without ``start``), or 0 for a Box action
+    written to ``action``; ``BAD_OBSERVATION`` / ``BAD_OUTPUT`` when the observation / the
+    outputs are not all finite.
+    """
+    I, H, O = spec[S_INPUTS], spec[S_HIDDENS], spec[S_OUTPUTS]
+    h1 = max(H, 1)
+    o1 = max(O, 1)
+    x = work[0:I]
+    hidden = work[I:I + h1]
+    cell = work[I + h1:I + 2 * h1]
+    h_prev = work[I + 2 * h1:I + 3 * h1]
+    output = work[I + 3 * h1:I + 3 * h1 + o1]
+    out_prev = work[I + 3 * h1 + o1:I + 3 * h1 + 2 * o1]
+    z = work[I + 3 * h1 + 2 * o1:I + 3 * h1 + 2 * o1 + max(4 * H, 1)]
+    for i in range(I):
+        v = np.float32(obs[i])
+        if not math.isfinite(v):
+            return BAD_OBSERVATION
+        if spec[S_CLIP]:
+            if v < -CLIP_VALUE:
+                v = -CLIP_VALUE
+            elif v > CLIP_VALUE:
+                v = CLIP_VALUE
+        x[i] = np.float64(v)
+    if spec[S_ARCH] == ARCH_LSTM:
+        lstm_step(spec, params, packed, x, hidden, cell, output, z, out_prev)
+    else:
+        network_step(spec, params, x, hidden, cell, output, h_prev, out_prev)
+    best = 0
+    best_value = 0.0
+    for k in range(O):
+        o = np.float64(np.float32(output[k]))  # the network's outputs are float32 (Network.act)
+        if not math.isfinite(o):
+            return BAD_OUTPUT
+        if discrete:
+            if k == 0 or o > best_value:
+                best, best_value = k, o
+        else:
+            low, high, kind = bounds[0, k], bounds[1, k], bounds[2, k]
+            a = o
+            if kind == MAP_FROM_TANH:
+                a = low + (o + 1.0) * 0.5 * (high - low)
+            elif kind == MAP_FROM_LOGISTIC:
+                a = low + o * (high - low)
+            action[k] = min(max(a, low), high)
+    return best if discrete else 0
+
+
+def work_size(spec: np.ndarray) -> int:
+    """Length of :func:`act`'s ``work`` buffer for a network spec."""
+    I, H, O = int(spec[S_INPUTS]), int(spec[S_HIDDENS]), int(spec[S_OUTPUTS])
+    return I + 3 * max(H, 1) + 2 * max(O, 1) + max(4 * H, 1)
+
+
+def find_spec(env_id: str):
+    """The registered ``EnvSpec`` of ``env_id``; ``module:Id`` imports ``module`` first (it registers
+    ``Id``). Versions are not guessed: ``CartPole`` is unknown, ``CartPole-v1`` is the env."""
+    module, _, name = env_id.rpartition(":")
+    if module:
+        importlib.import_module(module)
+    return gym.spec(name)
+
+
+def make_env(env_id: str, max_steps: int):
+    """``gym.make(env_id)``, with ``max_episode_steps = max_steps`` only if that is shorter than
+    the env's own time limit (or it has none)."""
+    spec = find_spec(env_id)
+    limit = spec.max_episode_steps
+    if limit is None or max_steps < limit:
+        return gym.make(spec, max_episode_steps=max_steps)
+    return gym.make(spec)
+
+
+class GymRollout:
+    """Episodes of one network shape in one Gymnasium env instance, the network compiled."""
+
+    def __init__(self, env, network, actions: ActionMap, max_steps: int):
+        self.env = env
+        self.network = network
+        self.actions = actions
+        self.max_steps = int(max_steps)
+        self.spec = network_spec(network)
+        self.nparams = network.nparams
+        self.is_lstm = network.architecture == ARCH_LSTM
+        I, H = network.ninputs, network.nhiddens
+        self.packed = np.zeros((I + H, 4 * H)) if self.is_lstm else np.zeros((1, 1))
+        self.work = np.zeros(work_size(self.spec))
+        # the Box action act() writes (unused for Discrete actions, which act() returns)
+        self.action_buffer = np.zeros(1) if actions.discrete else np.zeros(actions.noutputs, dtype=actions.dtype)
+
+    def episode(self, params_n: np.ndarray, seed: int) -> tuple[float, int]:
+        """(return, steps) of one episode from ``env.reset(seed=seed)``; parameters already packed
+        (LSTM: :meth:`prepare`)."""
+        step, spec, packed, work = self.env.step, self.spec, self.packed, self.work
+        discrete, bounds, action, start = self.actions.discrete, self.actions.bounds, self.action_buffer, self.actions.start
+        flatten, max_steps = self.actions.flatten, self.max_steps
+        obs, _ = self.env.reset(seed=seed)
+        work[:] = 0.0
+        total = 0.0
+        t = 0
+        while t < max_steps:
+            if flatten or type(obs) is not np.ndarray:
+                obs = np.asarray(obs).reshape(-1)
+            code = act(spec, params_n, packed, obs, work, discrete, bounds, action)
+            if code < 0:
+                return math.nan, t
+            obs, reward, terminated, truncated, _ = step(start + code if discrete else action.copy())
+            total += float(reward)
+            t += 1
+            if terminated or truncated or not math.isfinite(total):
+                break
+        return total, t
+
+    def prepare(self, params_n: np.ndarray) -> None:
+        if self.is_lstm:
+            pack_lstm(self.spec, params_n, self.packed)
+
+    def items(self, params_kn: np.ndarray, seeds: np.ndarray, item_genotype: np.ndarray,
+              item_seed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Returns and steps of single episodes: genotype row ``item_genotype[i]`` from reset seed
+        ``seeds[item_seed[i]]``, for every item i."""
+        params_kn = np.ascontiguousarray(params_kn, dtype=np.float64)
+        seeds = np.asarray(seeds)
+        assert params_kn.ndim == 2 and params_kn.shape[1] == self.nparams, (params_kn.shape, self.nparams)
+        assert seeds.ndim == 1, seeds.shape
+        item_genotype = np.asarray(item_genotype, dtype=np.int64)
+        item_seed = np.asarray(item_seed, dtype=np.int64)
+        assert item_genotype.shape == item_seed.shape
+        M = item_genotype.shape[0]
+        returns = np.empty(M)
+        steps = np.empty(M, dtype=np.int64)
+        prepared = -1
+        for i in range(M):
+            g = int(item_genotype[i])
+            if g != prepared:
+                self.prepare(params_kn[g])
+                prepared = g
+            returns[i], steps[i] = self.episode(params_kn[g], int(seeds[item_seed[i]]))
+        return returns, steps
+
+
+def reference_episode(env, network, actions: ActionMap, params_n: np.ndarray, seed: int,
+                      max_steps: int) -> tuple[float, int, list]:
+    """The plain-Python episode (``network.act`` each step): (return, steps, actions taken).
+
+    The definition :class:`GymRollout` is held equal to (``tests/test_gym.py``).
+    """
+    network.set_params(params_n)
+    network.reset()
+    obs, _ = env.reset(seed=seed)
+    total, t, taken = 0.0, 0, []
+    while t < max_steps:
+        x = np.asarray(obs).reshape(-1).astype(np.float32)
+        if not np.all(np.isfinite(x)):
+            return math.nan, t, taken
+        a = actions.action(network.act(x))
+        if a is None:
+            return math.nan, t, taken
+        taken.append(a)
+        obs, reward, terminated, truncated, _ = env.step(a)
+        total += float(reward)
+        t += 1
+        if terminated or truncated or not math.isfinite(total):
+            break
+    return total, t, taken
