@@ -266,7 +266,7 @@ def _draw(curves: list[tuple[dict, dict[int, np.ndarray], str, float]], log_x: b
                                 label=f"{summary['label']}: min..max")
         ax.set_title(panel_title)
         ax.set_xlabel("environment steps (all evaluations)" + (", log scale" if log_x else ""))
-        ax.set_ylabel("fitness (mean return, steps balanced)")
+        ax.set_ylabel("fitness (mean return per episode)")
         if log_x:
             ax.set_xscale("log")
         ax.grid(True, alpha=0.3)
