@@ -10,13 +10,13 @@ A network is described to the kernel by a small int64 vector (see :func:`network
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from numba import njit
 
 from evoseed.envs import physics
 from evoseed.envs.physics import PoleConstants
+from evoseed.policies import networks
 
 # Layout of the network spec vector.
 S_ARCH, S_INPUTS, S_HIDDENS, S_OUTPUTS, S_BIAS, S_AFUNCTION, S_OUT_TYPE, S_CLIP = range(8)
@@ -31,19 +31,9 @@ def network_spec(network) -> np.ndarray:
                     dtype=np.int64)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _logistic(z):
-    return 1.0 / (1.0 + math.exp(-z))
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _evo_tanh(z):
-    if z > 10.0:
-        return 1.0
-    if z < -10.0:
-        return -1.0
-    e = math.exp(-2.0 * z)
-    return (1.0 - e) / (1.0 + e)
+# The reference path's own activation functions, compiled: one definition for both paths.
+_logistic = njit(cache=True, error_model="numpy", inline="always")(networks.logistic)
+_evo_tanh = njit(cache=True, error_model="numpy", inline="always")(networks.evo_tanh)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
