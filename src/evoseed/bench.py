@@ -178,10 +178,7 @@ def bench_large(sizes=(541, 10**4, 10**5, 10**6), ranks: int = 2, pairs: int = 5
                              "generation_ms": 1e3 * float(log["seconds"][keep].mean()),
                              **{f"{k}_ms": 1e3 * float(log[f"{k}_s"][keep].mean())
                                 for k in ("evaluate", "wait", "comm", "noise", "update")},
-                             "bytes_sent_per_generation_per_rank": float(sent),
-                             "centroid": (outdir / "centroidS1.npy").read_bytes()})
-    for r in rows:
-        r.pop("centroid")
+                             "bytes_sent_per_generation_per_rank": float(sent)})
     return {"ranks": ranks, "pairs": pairs, "maxsteps": maxsteps, "generations": generations, "runs": rows}
 
 

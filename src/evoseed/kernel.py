@@ -108,44 +108,15 @@ def lstm_step(spec, p, packed_sq, x, hidden, cell, output, z, out_prev):
 
 @njit(cache=True, error_model="numpy")
 def network_step(spec, p, x, hidden, cell, output, h_prev, out_prev):
-    """One update of the network on float64 inputs ``x``; writes ``hidden``, ``cell``, ``output``.
+    """One update of a feed-forward or Elman network on float64 inputs ``x`` (the LSTM has
+    :func:`lstm_step`); writes ``hidden`` and ``output``.
 
     ``h_prev``/``out_prev`` are scratch buffers of the hidden/output sizes.
     """
     arch, I, H, O = spec[S_ARCH], spec[S_INPUTS], spec[S_HIDDENS], spec[S_OUTPUTS]
     has_bias = spec[S_BIAS]
     nbias = (H + O) if has_bias else 0
-    if arch == ARCH_LSTM:
-        n = I + H
-        for j in range(H):
-            h_prev[j] = hidden[j]
-        for t in range(H):
-            base = nbias + t * 4 * n
-            z0 = 0.0
-            z1 = 0.0
-            z2 = 0.0
-            z3 = 0.0
-            for i in range(I):
-                s = x[i]
-                z0 += p[base + i] * s
-                z1 += p[base + n + i] * s
-                z2 += p[base + 2 * n + i] * s
-                z3 += p[base + 3 * n + i] * s
-            for j in range(H):
-                s = h_prev[j]
-                z0 += p[base + I + j] * s
-                z1 += p[base + n + I + j] * s
-                z2 += p[base + 2 * n + I + j] * s
-                z3 += p[base + 3 * n + I + j] * s
-            forget = _logistic(z0 + 1.0)
-            input_gate = _logistic(z1)
-            output_gate = _logistic(z2)
-            candidate = _evo_tanh(z3)
-            c = cell[t] * forget + candidate * input_gate
-            cell[t] = c
-            hidden[t] = _evo_tanh(c) * output_gate
-        _outputs(spec, p, nbias + H * 4 * n, hidden, output, False, out_prev)
-    elif arch == ARCH_RECURRENT:
+    if arch == ARCH_RECURRENT:
         for j in range(H):
             h_prev[j] = hidden[j]
         for j in range(O):

@@ -34,7 +34,7 @@ class Share:
         return int(self.item_genotype.shape[0])
 
 
-def _share(items: list[tuple[int, int]], pairs, nonempty_pairs: bool = False) -> Share:
+def _share(items: list[tuple[int, int]], pairs) -> Share:
     g = np.array([c for c, _ in items], dtype=np.int64)
     e = np.array([ep for _, ep in items], dtype=np.int64)
     return Share(g, e, np.asarray(sorted(pairs), dtype=np.int64))

@@ -299,18 +299,18 @@ class OpenAIES:
 
     # -- best so far -------------------------------------------------------------------------
 
-    def update_best(self, fitness: float, params: ArrayLike) -> bool:
-        """evorobotpy's ``updateBest``: strictly greater replaces; stores a copy. True if replaced."""
-        if fitness > self.state.best_fitness:
-            self.state.best_fitness = float(fitness)
-            self.state.best_params = np.array(params, dtype=np.float64)
+    def _replace_if_better(self, which: str, fitness: float, params: ArrayLike) -> bool:
+        """Strictly greater replaces (evorobotpy's rule); stores a copy. True if replaced."""
+        if fitness > getattr(self.state, f"{which}_fitness"):
+            setattr(self.state, f"{which}_fitness", float(fitness))
+            setattr(self.state, f"{which}_params", np.array(params, dtype=np.float64))
             return True
         return False
 
+    def update_best(self, fitness: float, params: ArrayLike) -> bool:
+        """evorobotpy's ``updateBest``: strictly greater replaces; stores a copy. True if replaced."""
+        return self._replace_if_better("best", fitness, params)
+
     def update_best_generalisation(self, fitness: float, params: ArrayLike) -> bool:
         """evorobotpy's ``updateBestg`` (the ``bestgS<seed>.npy`` genotype); as :meth:`update_best`."""
-        if fitness > self.state.best_gen_fitness:
-            self.state.best_gen_fitness = float(fitness)
-            self.state.best_gen_params = np.array(params, dtype=np.float64)
-            return True
-        return False
+        return self._replace_if_better("best_gen", fitness, params)
