@@ -25,6 +25,7 @@ noiseStdDev = 0.02
 wdecay = {wdecay}
 checksumeach = 2
 noise_mode = {mode}
+split = {split}
 [POLICY]
 ntrials = 3
 nttrials = 7
@@ -39,9 +40,9 @@ afunction = 3
 FILES = ["statS{s}.npy", "centroidS{s}.npy", "bestgS{s}.npy", "bestS{s}.npy"]
 
 
-def small_config(tmp_path, maxmsteps=0.06, pairs=7, same=1, wdecay=0, name="small.ini", mode="shared"):
+def small_config(tmp_path, maxmsteps=0.06, pairs=7, same=1, wdecay=0, name="small.ini", mode="shared", split="auto"):
     path = tmp_path / name
-    path.write_text(SMALL.format(maxmsteps=maxmsteps, pairs=pairs, same=same, wdecay=wdecay, mode=mode))
+    path.write_text(SMALL.format(maxmsteps=maxmsteps, pairs=pairs, same=same, wdecay=wdecay, mode=mode, split=split))
     return path
 
 
@@ -50,9 +51,12 @@ def cli(*args, env=None, timeout=300):
                           env=env, timeout=timeout)
 
 
-@pytest.mark.parametrize("same,wdecay,mode", [(1, 0, "shared"), (0, 1, "shared"), (1, 0, "reduce"), (0, 0, "reduce")])
-def test_files_identical_for_1_2_3_workers(tmp_path, same, wdecay, mode):
-    config = small_config(tmp_path, same=same, wdecay=wdecay, mode=mode)  # 7 pairs: not a multiple of 2 or 3
+@pytest.mark.parametrize("same,wdecay,mode,split", [(1, 0, "shared", "auto"), (0, 1, "shared", "auto"),
+                                                    (1, 0, "shared", "pairs"), (0, 0, "shared", "episodes"),
+                                                    (1, 0, "reduce", "auto"), (0, 0, "reduce", "pairs")])
+def test_files_identical_for_1_2_3_workers(tmp_path, same, wdecay, mode, split):
+    """auto is the dynamic split in shared mode (chunks taken at run time), pairs in reduce mode."""
+    config = small_config(tmp_path, same=same, wdecay=wdecay, mode=mode, split=split)  # 7 pairs: not a multiple of 2 or 3
     for w in (1, 2, 3):
         proc = cli("train", "-f", config, "-s", 5, "-d", tmp_path / f"w{w}", "-w", w, "-q")
         assert proc.returncode == 0, proc.stderr
@@ -144,7 +148,7 @@ def test_divergent_rank_is_caught_by_checksum(tmp_path):
 
 def test_bad_config_under_mpi_gives_one_clean_line(tmp_path):
     config = tmp_path / "bad.ini"
-    config.write_text(SMALL.format(maxmsteps=0.01, pairs=0, same=1, wdecay=0, mode="auto"))
+    config.write_text(SMALL.format(maxmsteps=0.01, pairs=0, same=1, wdecay=0, mode="auto", split="auto"))
     proc = cli("train", "-f", config, "-d", tmp_path / "out", "-w", 2)
     assert proc.returncode == 2
     assert "sampleSize" in proc.stderr and "Traceback" not in proc.stderr
@@ -177,3 +181,19 @@ def test_oversubscribed_four_ranks_complete_identically(tmp_path):
         assert proc.returncode == 0, proc.stderr
     for name in FILES:
         assert filecmp.cmp(tmp_path / "w1" / name.format(s=1), tmp_path / "w4" / name.format(s=1), shallow=False)
+
+
+@pytest.mark.parametrize("workers,per_node", [(4, 2), (3, 1)])
+def test_dynamic_split_over_several_nodes_matches_serial(tmp_path, workers, per_node):
+    """EVOSEED_RANKS_PER_NODE makes each block of ranks a node of its own (its own counter, a fixed
+    range of the items), as on a cluster; the files are those of the serial run."""
+    import os
+
+    config = small_config(tmp_path, maxmsteps=0.03, same=0)
+    assert cli("train", "-f", config, "-d", tmp_path / "serial", "-q").returncode == 0
+    env = dict(os.environ, EVOSEED_RANKS_PER_NODE=str(per_node))
+    proc = cli("train", "-f", config, "-d", tmp_path / "nodes", "-w", workers, "-q", env=env)
+    assert proc.returncode == 0, proc.stderr
+    for name in FILES:
+        assert filecmp.cmp(tmp_path / "serial" / name.format(s=1), tmp_path / "nodes" / name.format(s=1),
+                           shallow=False), name

@@ -19,7 +19,7 @@ from evoseed.es import noise
 from evoseed.kernel import DoublePoleKernel
 from evoseed.policies import LSTM
 from evoseed.rollout import run_double_pole_episodes
-from evoseed.schedule import SPLITS, split_episodes
+from evoseed.evaluate import resolve_noise_mode, resolve_split, values_sent_per_rank
 from evoseed.task import episode_states
 
 
@@ -172,8 +172,8 @@ def bench_large(sizes=(541, 10**4, 10**5, 10**6), ranks: int = 2, pairs: int = 5
                 log = _read_log(outdir / "S1.csv")
                 keep = slice(1, None)
                 B, n = pairs, 5 * hiddens + 1
-                shares = SPLITS["pairs" if mode == "reduce" else "episodes"](B, 1, ranks)
-                sent = np.mean([s.size + 3 for s in shares]) * 8 + (8 * n if mode == "reduce" else 0)
+                split = resolve_split("auto", mode)
+                sent = 8 * values_sent_per_rank(B, 1, 0, ranks, split) + (8 * n if mode == "reduce" else 0)
                 rows.append({"nparams": n, "mode": mode, "ranks": ranks,
                              "generation_ms": 1e3 * float(log["seconds"][keep].mean()),
                              **{f"{k}_ms": 1e3 * float(log[f"{k}_s"][keep].mean())
@@ -192,15 +192,11 @@ def _print_large(result: dict, out) -> None:
 
 
 def _train_row(outdir: Path, seed: int, n: int, wall: float, cores: int, cfg, task) -> dict:
-    from evoseed.schedule import SPLITS, split_episodes
-
     log = _read_log(outdir / f"S{seed}.csv")
     gens = len(log["generation"])
     thirds = np.array_split(np.arange(gens), 3)
-    used = cfg.adapt.split if cfg.adapt.split != "auto" else "pairs"
-    shares = SPLITS[used](cfg.adapt.pairs, cfg.policy.ntrials, n)
-    gen_blocks = split_episodes(cfg.policy.nttrials, n)
-    sent_values = np.mean([s.size + 3 + len(b) + 2 for s, b in zip(shares, gen_blocks)])
+    used = resolve_split(cfg.adapt.split, resolve_noise_mode(cfg.adapt.noise_mode, task.nparams))
+    sent_values = values_sent_per_rank(cfg.adapt.pairs, cfg.policy.ntrials, cfg.policy.nttrials, n, used)
     return {
         "ranks": n, "oversubscribed": n > cores, "wall_s": wall, "generations": gens,
         "steps": int(log["steps"][-1]),

@@ -182,7 +182,7 @@ class AdaptConfig:
     noise_mode: str = _key("auto", _one_of({"auto": "", "shared": "", "reduce": ""}),
                            evoseed_only=True)
     checksumeach: int = _key(10, _at_least(1), evoseed_only=True)     # generations a checksum
-    split: str = _key("auto", _one_of({"auto": "", "episodes": "", "pairs": ""}),
+    split: str = _key("auto", _one_of({"auto": "", "dynamic": "", "episodes": "", "pairs": ""}),
                       evoseed_only=True)                                # how work is shared out
 
     def __post_init__(self) -> None:

@@ -67,6 +67,40 @@ def resolve_noise_mode(mode: str, nparams: int) -> str:
     return mode
 
 
+def resolve_split(split: str, noise_mode: str) -> str:
+    """``auto``: ``dynamic`` (measured: the least waiting, README.md) unless the noise is reduced,
+    which needs each rank's pairs fixed (``pairs``)."""
+    if split == "auto":
+        return "pairs" if noise_mode == "reduce" else "dynamic"
+    return split
+
+
+def values_sent_per_rank(pairs: int, episodes: int, nttrials: int, size: int, split: str) -> float:
+    """Mean float64 values a rank sends in a generation's collectives on one node (both phases;
+    the reduce mode's noise sum and the periodic checksum come on top)."""
+    from evoseed.schedule import guided_chunks, split_episodes
+
+    if split == "dynamic":  # per phase: its message size, chunk count, chunk ids, returns, 3 numbers
+        phases = ((2 * pairs + 1) * episodes, nttrials)
+        chunks = sum(len(guided_chunks(0, n, size)) - 1 for n in phases if n)
+        return (sum(phases) + chunks) / size + 5 * sum(1 for n in phases if n)
+    shares = SPLITS[split](pairs, episodes, size)
+    blocks = split_episodes(nttrials, size)
+    return float(np.mean([s.size + 3 + (len(b) + 2 if nttrials else 0) for s, b in zip(shares, blocks)]))
+
+
+def make_evaluator(task: Task, seed: int, comm, noise_mode: str = "shared", split: str = "auto"):
+    """The evaluator of a run: :class:`GenerationEvaluator` (static splits) or
+    :class:`evoseed.evaluate_dynamic.DynamicEvaluator`."""
+    split = resolve_split(split, noise_mode)
+    if split == "dynamic":
+        from evoseed.evaluate_dynamic import DynamicEvaluator
+
+        assert noise_mode == "shared", "checked by train._setup"
+        return DynamicEvaluator(task, seed, comm)
+    return GenerationEvaluator(task, seed, comm, noise_mode, split)
+
+
 class GenerationEvaluator:
     """Evaluates the samples, the centroid and the generalisation test of a run on this rank.
 
@@ -86,7 +120,7 @@ class GenerationEvaluator:
         self.nttrials = config.policy.nttrials
         self.same_conditions = bool(config.adapt.sameenvcond)
         self.noise_mode = noise_mode
-        if split == "auto":  # measured: pairs waits no longer than episodes and builds half the candidates
+        if split == "auto":
             split = "pairs"
         assert not (noise_mode == "reduce" and split != "pairs"), "checked by train._setup"
         self.split = split
@@ -109,6 +143,7 @@ class GenerationEvaluator:
             items = np.flatnonzero((self._item_rows >= 2 * start) & (self._item_rows < 2 * stop))
             self._chunks.append((self.mine.pairs[start:stop], items, self._item_rows[items] - 2 * start))
         self._centroid_items = np.flatnonzero(self._item_rows == 2 * npairs)
+        self._buffer = np.empty((2 * min(per_chunk, max(npairs, 1)), task.nparams))  # kept: no page faults
         self.last_noise_sum_times = (0.0, 0.0)
         self.gen_blocks = split_episodes(self.nttrials, comm.size)
         self.gen_counts = [len(b) + 2 for b in self.gen_blocks]
@@ -139,7 +174,7 @@ class GenerationEvaluator:
         building = 0.0
         for pairs, items, rows in self._chunks:
             tb = time.perf_counter()
-            params_kn = es.candidates(pairs)
+            params_kn = es.candidates(pairs, out=self._buffer[:2 * len(pairs)])
             building += time.perf_counter() - tb
             returns[items], steps[items] = self.task.items(params_kn, table, rows, item_state[items])
         c_items = self._centroid_items
@@ -166,6 +201,9 @@ class GenerationEvaluator:
         wait, comm = _split_wait(t3 - t2, compute_r, self.comm.rank)
         times = PhaseTimes(noise=t1 - t0, evaluate=t2 - t1, wait=wait, comm=comm)
         return SampleResults(fitness, float(returns_ce[-1].mean()), steps_total, times, compute_r, stop_requested)
+
+    def close(self) -> None:
+        pass
 
     def noise_sum(self, es):
         """The ``noise_sum`` for :meth:`OpenAIES.tell` in ``reduce`` mode (None in ``shared`` mode)."""

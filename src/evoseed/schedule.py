@@ -12,6 +12,11 @@ candidate c (pair c // 2, sign c % 2), ``c = 2B`` the centroid.
 - :func:`split_by_pairs` (the default): pair b goes whole to rank b mod size, the centroid's
   episodes one by one to the least-loaded rank. A rank builds only its own candidates; measured,
   it waits no longer than the episode split (README.md, performance).
+- :func:`guided_chunks` with :func:`node_ranges` (``split = dynamic``): the items, in a fixed order,
+  are cut into chunks that shrink as the work runs out (guided self-scheduling, Polychronopoulos
+  and Kuck 1987), and each rank takes the next chunk from a counter shared within its node when it
+  is free. Nodes get fixed, contiguous ranges in proportion to their ranks. Which rank runs a chunk
+  varies from run to run; what the chunk computes does not.
 """
 
 from __future__ import annotations
@@ -78,3 +83,37 @@ SPLITS = {"episodes": split_by_episodes, "pairs": split_by_pairs}
 def split_episodes(episodes: int, size: int) -> list[np.ndarray]:
     """Contiguous, near-equal blocks of episode indices, one per rank (the generalisation test)."""
     return np.array_split(np.arange(episodes), size)
+
+
+def sample_items(pairs: int, episodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """The sample phase's items in the dynamic split's order: candidate by candidate
+    (+eps_0, -eps_0, +eps_1, ...), then the centroid (genotype 2B); (genotype, episode) arrays."""
+    k = np.arange((2 * pairs + 1) * episodes, dtype=np.int64)
+    return k // episodes, k % episodes
+
+
+def node_ranges(items: int, groups: list[list[int]]) -> list[tuple[int, int]]:
+    """Contiguous item ranges [lo, hi), one per node, sizes in proportion to the node's ranks."""
+    size = sum(len(g) for g in groups)
+    edges = [0]
+    ranks_before = 0
+    for g in groups:
+        ranks_before += len(g)
+        edges.append((items * ranks_before) // size)
+    return list(zip(edges[:-1], edges[1:]))
+
+
+def guided_chunks(lo: int, hi: int, workers: int, max_chunk: int | None = None, min_chunk: int = 1) -> np.ndarray:
+    """Boundaries of the chunks of [lo, hi): each chunk takes 1/(2 * workers) of what is left
+    (at least ``min_chunk``, at most ``max_chunk`` items), so the first chunks are large (few
+    trips to the counter) and the last are single items (ranks finish within about one episode
+    of each other). Returns the (chunks + 1,) edges."""
+    edges = [lo]
+    start = lo
+    while start < hi:
+        take = max(min_chunk, -(-(hi - start) // (2 * workers)))
+        if max_chunk is not None:
+            take = min(take, max_chunk)
+        start = min(hi, start + take)
+        edges.append(start)
+    return np.asarray(edges, dtype=np.int64)

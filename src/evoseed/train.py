@@ -21,7 +21,7 @@ import numpy as np
 from evoseed.config import Config, load_config
 from evoseed.errors import EvoseedError
 from evoseed.es import OpenAIES
-from evoseed.evaluate import GenerationEvaluator, PhaseTimes, resolve_noise_mode
+from evoseed.evaluate import PhaseTimes, make_evaluator, resolve_noise_mode
 from evoseed.io.checkpoint import (CheckpointError, check_compatible, checkpoint_path, load_checkpoint,
                                    read_manifest, save_checkpoint, write_manifest)
 from evoseed.io.files import ensure_output_dir, fit_line, save_npy_atomic, write_bytes_atomic, write_text_atomic
@@ -133,7 +133,7 @@ class Run:
         self.es = OpenAIES(self.task.initial_params(seed), pairs=a.pairs, noise_std=a.noise_std,
                            stepsize=a.stepsize, wdecay=bool(a.wdecay), seed=seed)
         self.noise_mode = resolve_noise_mode(a.noise_mode, self.task.nparams)
-        self.evaluator = GenerationEvaluator(self.task, seed, comm, self.noise_mode, a.split)
+        self.evaluator = make_evaluator(self.task, seed, comm, self.noise_mode, a.split)
         self.max_steps = a.maxsteps_total
         self.max_generations = max_generations
         self.stats: list[list[float]] = []
@@ -250,10 +250,12 @@ class Run:
                     self.save(runtime)
                     last_save = time.monotonic()
             if self.stop_agreed:
+                self.evaluator.close()
                 name = signal.Signals(self.stop.signum).name if self.stop.signum else "a signal on another rank"
                 raise Interrupted(f"stopped by {name} after generation {self.es.state.generation}; checkpoint "
                                   f"written; continue with: evoseed train --resume {self.outdir}",
                                   exit_code=128 + (self.stop.signum or signal.SIGTERM))
+        self.evaluator.close()
         seconds = time.perf_counter() - start
         runtime = self.elapsed_before + seconds
         if self.is_root:
@@ -350,8 +352,9 @@ def _setup(config_path: str | None, outdir: str, comm, maxmsteps: float | None, 
             path = checkpoint_path(out, int(manifest["seed"]) + r)
             if path.exists():
                 load_fitting_checkpoint(path, config, task.nparams)
-    if resolve_noise_mode(config.adapt.noise_mode, task.nparams) == "reduce" and config.adapt.split == "episodes":
-        raise EvoseedError(f"{config.path}: [ADAPT] split = episodes does not go with noise_mode = reduce "
+    split = config.adapt.split
+    if resolve_noise_mode(config.adapt.noise_mode, task.nparams) == "reduce" and split in ("episodes", "dynamic"):
+        raise EvoseedError(f"{config.path}: [ADAPT] split = {split} does not go with noise_mode = reduce "
                            f"(in reduce mode a rank sums the noise of its own pairs: use split = pairs or auto)")
     if comm.rank == 0:
         ensure_output_dir(out)

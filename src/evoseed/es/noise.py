@@ -117,11 +117,20 @@ class PerturbationSource:
                                            philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
         return out
 
-    def antithetic(self, generation: int, pairs: np.ndarray, centroid: np.ndarray, noise_std: float) -> np.ndarray:
-        """Rows [c + sigma eps_b, c - sigma eps_b] for each listed pair: (2 len(pairs), n)."""
+    def antithetic(self, generation: int, pairs: np.ndarray, centroid: np.ndarray, noise_std: float,
+                   out: np.ndarray | None = None) -> np.ndarray:
+        """Rows [c + sigma eps_b, c - sigma eps_b] for each listed pair: (2 len(pairs), n).
+
+        ``out`` (float64, C-contiguous, that shape) is filled and returned instead of a new array:
+        a buffer kept from one generation to the next is not page-faulted in again each time.
+        """
         key = _generation_key(self.seed, generation)
         pairs = np.asarray(pairs, dtype=np.int64)
-        out = np.empty((2 * len(pairs), self.nparams))
+        shape = (2 * len(pairs), self.nparams)
+        if out is None:
+            out = np.empty(shape)
+        elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}")
         philox.fill_antithetic(np.uint64(key[0]), np.uint64(key[1]), pairs, np.ascontiguousarray(centroid, dtype=np.float64),
                                float(noise_std), out, self._buffer, philox.ZIG_K, philox.ZIG_W, philox.ZIG_F,
                                philox.ZIG_R)

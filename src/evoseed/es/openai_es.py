@@ -172,16 +172,16 @@ class OpenAIES:
             raise ValueError(f"pair ids must be in [0, {self.pairs}), got {bad[:5]}")
         return ids
 
-    def candidates(self, pair_ids: Iterable[int]) -> np.ndarray:
+    def candidates(self, pair_ids: Iterable[int], out: np.ndarray | None = None) -> np.ndarray:
         """Candidates of the listed pairs for the generation about to run: (2 * len(pair_ids), n).
 
         Rows [c + sigma * eps_b, c - sigma * eps_b] for each b in the order listed; the rows of
         pair b are rows 2b and 2b + 1 of :meth:`ask`, bit for bit. One MPI rank calls this for
-        its share.
+        its share; ``out`` (that shape, float64) is filled in place of a new array.
         """
         ids = self._check_pairs(pair_ids)
         return self._noise.antithetic(self.state.generation + 1, np.array(ids, dtype=np.int64), self.state.centroid,
-                                      self.noise_std)
+                                      self.noise_std, out=out)
 
     def ask(self) -> np.ndarray:
         """All 2B candidates of the generation about to run, in candidate order: (2B, n)."""

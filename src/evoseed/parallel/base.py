@@ -30,6 +30,35 @@ class Communicator(Protocol):
 
     def barrier(self) -> None: ...
 
+    def work_counter(self) -> "WorkCounter":
+        """A counter shared by the ranks of this rank's node (collective: every rank calls it)."""
+
+    def node_groups(self) -> list[list[int]]:
+        """World ranks grouped by node (shared memory), nodes ordered by their lowest rank."""
+
+
+class WorkCounter(Protocol):
+    def take(self) -> int:
+        """Atomically add 1 to the node's counter and return the value before (never waits for
+        another rank to call MPI)."""
+
+    def close(self) -> None:
+        """Release it (collective: every rank of the node, at the same point of the run)."""
+
+
+class LocalCounter:
+    """The counter of a node with one rank: a plain integer."""
+
+    def __init__(self):
+        self.value = 0
+
+    def take(self) -> int:
+        self.value += 1
+        return self.value - 1
+
+    def close(self) -> None:
+        pass
+
 
 class SerialCommunicator:
     """One process, no MPI: the same interface, trivially."""
@@ -57,3 +86,9 @@ class SerialCommunicator:
 
     def barrier(self):
         pass
+
+    def work_counter(self):
+        return LocalCounter()
+
+    def node_groups(self):
+        return [[0]]

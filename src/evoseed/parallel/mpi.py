@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -20,6 +21,27 @@ class MPICommunicator:
         self.comm = MPI.COMM_WORLD
         self.rank = self.comm.Get_rank()
         self.size = self.comm.Get_size()
+        self._node = None
+
+    def _node_comm(self):
+        """The ranks sharing this rank's memory. ``EVOSEED_RANKS_PER_NODE=k`` pretends that each
+        block of k consecutive ranks is a node (tests of the multi-node layout on one machine)."""
+        if self._node is None:
+            fake = os.environ.get("EVOSEED_RANKS_PER_NODE")
+            if fake:
+                self._node = self.comm.Split(self.rank // int(fake), self.rank)
+            else:
+                self._node = self.comm.Split_type(self._MPI.COMM_TYPE_SHARED, self.rank)
+        return self._node
+
+    def node_groups(self):
+        node = self._node_comm()
+        lowest = node.allreduce(self.rank, op=self._MPI.MIN)
+        colours = self.comm.allgather(lowest)
+        return [[r for r, c in enumerate(colours) if c == first] for first in sorted(set(colours))]
+
+    def work_counter(self):
+        return _NodeCounter(self._MPI, self._node_comm())
 
     def allgather_vectors(self, local, counts):
         local = np.ascontiguousarray(local, dtype=np.float64)
@@ -49,3 +71,34 @@ class MPICommunicator:
 
     def barrier(self):
         self.comm.Barrier()
+
+
+class _NodeCounter:
+    """One int64 in a window on the node's first rank, taken with MPI_Fetch_and_op.
+
+    The window lives in the node's shared memory, so the atomic add is done by the caller's
+    process without the owner having to call MPI (measured with MPICH: ~2 us while the owner
+    computes). The epoch stays open (Lock_all) for the life of the run.
+    """
+
+    def __init__(self, MPI, node):
+        self._MPI = MPI
+        self.window = MPI.Win.Allocate(8 if node.Get_rank() == 0 else 0, 8, comm=node)
+        if node.Get_rank() == 0:
+            np.frombuffer(self.window.tomemory(), dtype=np.int64)[0] = 0
+        node.Barrier()
+        self.window.Lock_all()
+        self._one = np.ones(1, dtype=np.int64)
+        self._before = np.zeros(1, dtype=np.int64)
+
+    def take(self) -> int:
+        self.window.Fetch_and_op(self._one, self._before, 0, 0, self._MPI.SUM)
+        self.window.Flush(0)
+        return int(self._before[0])
+
+    def close(self) -> None:
+        """End the epoch and free the window (collective over the node: every rank, together)."""
+        if self.window is not None:
+            self.window.Unlock_all()
+            self.window.Free()
+            self.window = None
