@@ -72,6 +72,19 @@ def test_frame_indices_keep_the_last_step():
     assert list(frame_indices(0, 2)) == [0]
 
 
+def test_mp4_with_the_bundled_ffmpeg(tmp_path):
+    """imageio-ffmpeg (dev and video extras) supplies ffmpeg where the system has none; its
+    reader counts the frames of the file written."""
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    out_file = tmp_path / "dpole.mp4"
+    result = render_episodes(CONFIG, GENOTYPE, episodes=1, out_file=out_file, max_frames=12, out=lambda _: None)
+    assert result["frames"] == 12
+    assert out_file.read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    frames, _ = imageio_ffmpeg.count_frames_and_secs(str(out_file))
+    assert frames == 12
+    assert [p.name for p in tmp_path.iterdir()] == ["dpole.mp4"]
+
+
 def test_bad_suffix_is_a_one_line_error(tmp_path):
     with pytest.raises(EvoseedError) as excinfo:
         render_episodes(CONFIG, GENOTYPE, out_file=tmp_path / "dpole.png")
@@ -82,6 +95,7 @@ def test_missing_ffmpeg_is_a_one_line_error(tmp_path, monkeypatch):
     from matplotlib import animation
 
     monkeypatch.setattr(animation.FFMpegWriter, "isAvailable", classmethod(lambda cls: False))
+    monkeypatch.setattr(render, "_use_bundled_ffmpeg", lambda: None)
     with pytest.raises(EvoseedError) as excinfo:
         render_episodes(CONFIG, GENOTYPE, out_file=tmp_path / "dpole.mp4")
     message = one_line_error(excinfo)

@@ -104,10 +104,9 @@ def make_evaluator(task: Task, seed: int, comm, noise_mode: str = "shared", spli
 class GenerationEvaluator:
     """Evaluates the samples, the centroid and the generalisation test of a run on this rank.
 
-    ``split`` ``pairs`` (the default, and the one ``noise_mode = reduce`` needs) gives each rank whole
-    pairs, so it builds only its own candidates; ``episodes`` deals out single episodes. Measured on
-    configs/ErDpole.ini to 1e8 steps on 2 ranks (README.md): idle shares of 1-3% either way, and
-    ``pairs`` a few ms a generation faster (half the candidates to build).
+    A static split, fixed for the run: ``pairs`` (the one ``noise_mode = reduce`` needs) gives each
+    rank whole pairs, so it builds only its own candidates; ``episodes`` deals out single episodes.
+    The default in shared mode is the dynamic split (:mod:`evoseed.evaluate_dynamic`).
     """
 
     def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared", split: str = "auto"):

@@ -91,10 +91,25 @@ def _check_suffix(out_file: Path) -> str:
         return "gif"
     if suffix == ".mp4":
         if not animation.FFMpegWriter.isAvailable():
+            _use_bundled_ffmpeg()
+        if not animation.FFMpegWriter.isAvailable():
             raise RenderError(f"{out_file}: writing .mp4 needs ffmpeg, which is not installed "
-                              f"(install it, or write a .gif instead)")
+                              f"(pip install imageio-ffmpeg, or install ffmpeg, or write a .gif instead)")
         return "mp4"
     raise RenderError(f"{out_file}: unknown animation type {out_file.suffix or '(none)'!r} (use .gif or .mp4)")
+
+
+def _use_bundled_ffmpeg() -> None:
+    """Point matplotlib at the ffmpeg binary of the ``imageio-ffmpeg`` wheel (the ``video`` extra),
+    when there is no ffmpeg on the PATH."""
+    import matplotlib
+
+    try:
+        import imageio_ffmpeg
+
+        matplotlib.rcParams["animation.ffmpeg_path"] = imageio_ffmpeg.get_ffmpeg_exe()
+    except (ImportError, RuntimeError):
+        pass
 
 
 def display_available() -> bool:
