@@ -28,6 +28,19 @@ def run(*args, timeout=300):
                           timeout=timeout)
 
 
+def processes_mentioning(text: str) -> list[str]:
+    """Pids of running processes whose command line contains ``text`` (Linux /proc)."""
+    pids = []
+    for entry in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                if text.encode() in f.read():
+                    pids.append(entry)
+        except (OSError, ValueError):
+            continue
+    return pids
+
+
 def outputs_equal(a, b, seed=1):
     for name in FILES:
         f = name.format(s=seed)
@@ -135,3 +148,71 @@ def test_incompatible_config_is_refused_naming_the_key(tmp_path):
 def test_resume_of_a_folder_without_a_run(tmp_path):
     proc = run("train", "--resume", tmp_path)
     assert proc.returncode == 2 and "evoseed-run.json" in proc.stderr
+
+
+def test_sigint_to_the_whole_process_group_stops_cleanly(tmp_path, uninterrupted):
+    """Ctrl-C in a terminal, ``kill -INT -- -PGID`` or a job manager signal every process of the
+    command's group: the ranks still stop together, once, with the one-line message."""
+    config, _ = uninterrupted
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "evoseed", "train", "-f", str(config), "-d", str(out),
+                             "--maxmsteps", str(BUDGET), "-q", "-w", "2"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(4.0)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGINT, stderr
+    assert stderr.strip().startswith("evoseed: error: stopped by SIGINT") and len(stderr.strip().splitlines()) == 1
+    assert (out / "statS1.npy").exists() and not load_checkpoint(out / "checkpointS1.npz")[0]["finished"]
+
+
+def test_fresh_run_does_not_replace_an_earlier_run_of_the_same_seed(tmp_path, uninterrupted):
+    config, reference = uninterrupted
+    out = tmp_path / "out"
+    assert run("train", "-f", config, "-d", out, "--maxmsteps", 0.02, "-q").returncode == 0
+    before = (out / "statS1.npy").read_bytes()
+    proc = run("train", "-f", config, "-d", out, "--maxmsteps", 0.04, "-q")
+    assert proc.returncode == 2
+    assert "already holds a run" in proc.stderr and "--resume" in proc.stderr and "--overwrite" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert (out / "statS1.npy").read_bytes() == before
+    assert run("train", "-f", config, "-d", out, "-s", 2, "--maxmsteps", 0.02, "-q").returncode == 0  # other seed
+    assert run("train", "-f", config, "-d", out, "--maxmsteps", 0.04, "-q", "--overwrite").returncode == 0
+    assert (out / "statS1.npy").read_bytes() != before
+
+
+def test_plain_resume_runs_on_as_many_workers_as_before(tmp_path, uninterrupted):
+    import json
+
+    config, reference = uninterrupted
+    out = tmp_path / "out"
+    proc = start("train", "-f", config, "-d", out, "--maxmsteps", BUDGET, "-w", 2)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=60)
+    assert json.loads((out / "evoseed-run.json").read_text())["workers"] == 2
+    proc = run("train", "--resume", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "2 rank(s)" in proc.stdout
+    outputs_equal(out, reference)
+
+
+def test_killed_launcher_takes_its_ranks_down_with_a_checkpoint(tmp_path, uninterrupted):
+    """SIGKILL of ``evoseed train -w 2`` itself (nothing can be passed on): Linux's parent-death
+    signal sends mpiexec SIGTERM, so the ranks stop after their generation, write the checkpoint
+    and leave no process behind."""
+    config, _ = uninterrupted
+    out = tmp_path / "out"
+    proc = start("train", "-f", config, "-d", out, "--maxmsteps", BUDGET, "-q", "-w", 2)
+    time.sleep(4.0)
+    proc.kill()
+    proc.communicate(timeout=30)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        left = processes_mentioning(str(out))
+        if not left:
+            break
+        time.sleep(0.5)
+    assert not left, "ranks left running"
+    meta, _ = load_checkpoint(out / "checkpointS1.npz")
+    assert not meta["finished"] and meta["generation"] > 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from evoseed.errors import EvoseedError
 
@@ -45,7 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
     train = commands.add_parser("train", help="run the evolution strategy (evorobotpy's es.py)")
     train.add_argument("-f", "--config", default=None, help="the .ini file (evorobotpy format)")
     train.add_argument("--resume", metavar="OUTDIR", default=None,
-                       help="continue the run an earlier evoseed train wrote in OUTDIR (any worker count)")
+                       help="continue the run an earlier evoseed train wrote in OUTDIR (on as many workers "
+                            "as before, or -w N)")
     train.add_argument("-s", "--seed", type=_nonnegative_int, default=1, help="run seed (default 1)")
     train.add_argument("-n", "--replications", type=_positive_int, default=1,
                        help="number of seeds to run one after the other: seed, seed+1, ... (default 1)")
@@ -58,6 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--max-generations", type=_positive_int, default=None,
                        help="also stop after this many generations (benchmarks, smoke tests)")
     train.add_argument("-q", "--quiet", action="store_true", help="no per-generation lines")
+    train.add_argument("--overwrite", action="store_true",
+                       help="replace the files of an earlier run of the same seed in the output folder")
 
     plot = commands.add_parser("plot", help="learning curves and a summary table from statS*.npy files")
     plot.add_argument("-d", "--outdir", required=True, help="folder with statS<seed>.npy files")
@@ -168,6 +172,8 @@ def _train(args, argv: list[str]) -> int:
     from evoseed.parallel import launched_by_mpi
     from evoseed.train import train
 
+    if args.resume is not None and args.workers is None and not launched_by_mpi():
+        args.workers = _workers_before(args.resume)
     if args.workers is not None and args.workers > 1:
         if launched_by_mpi():
             raise EvoseedError("-w: evoseed is already running under an MPI launcher; use either -w N or mpiexec -n N")
@@ -176,8 +182,26 @@ def _train(args, argv: list[str]) -> int:
         raise EvoseedError("train: give a config with -f CONFIG (or --resume OUTDIR)")
     train(args.config, seed=args.seed, replications=args.replications,
           outdir=args.resume if args.resume is not None else args.outdir, quiet=args.quiet,
-          maxmsteps=args.maxmsteps, max_generations=args.max_generations, resume=args.resume is not None)
+          maxmsteps=args.maxmsteps, max_generations=args.max_generations, resume=args.resume is not None,
+          overwrite=args.overwrite)
     return 0
+
+
+def _workers_before(outdir: str) -> int | None:
+    """The worker count the run in ``outdir`` last ran on (its manifest), at most this machine's
+    cores, so that a plain ``--resume`` continues at the same speed (the run is the same on any
+    count); None if unknown (train then reports what is wrong with the folder)."""
+    import os
+
+    from evoseed.io.checkpoint import read_manifest
+
+    try:
+        workers = read_manifest(Path(outdir)).get("workers")
+    except EvoseedError:
+        return None
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        return None
+    return min(workers, os.cpu_count() or 1)
 
 
 def _launch_workers(args, argv: list[str]) -> int:
@@ -185,6 +209,10 @@ def _launch_workers(args, argv: list[str]) -> int:
 
     SIGINT/SIGTERM sent to this process are passed on to the launcher, which passes them to every
     rank; the ranks then stop together after the current generation and write a checkpoint.
+    mpiexec runs in a process group of its own, so that a signal sent to this command's group
+    (Ctrl-C in a terminal, ``kill -- -PGID``, a job manager) reaches it once, through us: Hydra
+    takes a second SIGINT as "abort now". It gets no stdin (it would stop in a background group)
+    and, on Linux, SIGTERM should this process die without passing anything on.
     """
     import signal
     import subprocess
@@ -211,7 +239,7 @@ def _launch_workers(args, argv: list[str]) -> int:
             continue
         child_argv.append(a)
     command = [find_mpiexec(), "-n", str(args.workers), sys.executable, "-m", "evoseed", *child_argv]
-    child = subprocess.Popen(command)
+    child = subprocess.Popen(command, stdin=subprocess.DEVNULL, process_group=0, preexec_fn=_terminate_with_parent)
 
     def forward(signum, _frame):
         child.send_signal(signum)
@@ -222,6 +250,18 @@ def _launch_workers(args, argv: list[str]) -> int:
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _terminate_with_parent() -> None:
+    """In the child, before exec: ask Linux for SIGTERM when the parent dies (prctl
+    PR_SET_PDEATHSIG); elsewhere, nothing."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 if __name__ == "__main__":

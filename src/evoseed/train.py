@@ -325,8 +325,24 @@ def override_budget(config: Config, maxmsteps: float | None) -> Config:
         raise EvoseedError(f"--maxmsteps {maxmsteps}: {err}") from None
 
 
+#: files of seed s that say a run of that seed is in a folder (evorobotpy's, and the checkpoint)
+RUN_FILES = ("checkpointS{s}.npz", "statS{s}.npy", "bestgS{s}.npy", "S{s}.fit")
+
+
+def refuse_to_overwrite(out: Path, seed: int, replications: int) -> None:
+    """A fresh run must not replace the files of an earlier run of the same seeds (other seeds
+    may share the folder, as in evorobotpy)."""
+    found = [name.format(s=s) for s in range(seed, seed + replications) for name in RUN_FILES
+             if (out / name.format(s=s)).exists()]
+    if found:
+        more = f" and {len(found) - 2} more" if len(found) > 2 else ""
+        raise EvoseedError(f"-d {out}: already holds a run of this seed ({', '.join(found[:2])}{more}); continue "
+                           f"it with --resume {out}, write to another folder with -d, or replace it with --overwrite")
+
+
 def _setup(config_path: str | None, outdir: str, comm, maxmsteps: float | None, resume: bool,
-           seed: int, replications: int, max_generations: int | None) -> tuple[Config, Path, dict]:
+           seed: int, replications: int, max_generations: int | None,
+           overwrite: bool = False) -> tuple[Config, Path, dict]:
     """Load and check everything before the first generation; returns (config, outdir, manifest)."""
     out = Path(outdir)
     if resume:
@@ -343,6 +359,8 @@ def _setup(config_path: str | None, outdir: str, comm, maxmsteps: float | None, 
     else:
         if config_path is None:
             raise EvoseedError("train: give a config with -f CONFIG (or --resume OUTDIR)")
+        if not overwrite:
+            refuse_to_overwrite(out, seed, replications)
         config = override_budget(load_config(config_path), maxmsteps)
         manifest = {"config": Path(config.path).name, "seed": seed, "replications": replications,
                     "maxmsteps": maxmsteps, "max_generations": max_generations}
@@ -356,6 +374,7 @@ def _setup(config_path: str | None, outdir: str, comm, maxmsteps: float | None, 
     if resolve_noise_mode(config.adapt.noise_mode, task.nparams) == "reduce" and split in ("episodes", "dynamic"):
         raise EvoseedError(f"{config.path}: [ADAPT] split = {split} does not go with noise_mode = reduce "
                            f"(in reduce mode a rank sums the noise of its own pairs: use split = pairs or auto)")
+    manifest = dict(manifest, workers=comm.size)  # what a plain --resume starts again
     if comm.rank == 0:
         ensure_output_dir(out)
         if not resume:
@@ -382,19 +401,21 @@ def _agree_on_setup(comm, setup):
 
 def train(config_path: str | None, seed: int = 1, replications: int = 1, outdir: str = ".", comm=None,
           quiet: bool = False, out=print, maxmsteps: float | None = None,
-          max_generations: int | None = None, resume: bool = False) -> list[RunSummary]:
+          max_generations: int | None = None, resume: bool = False, overwrite: bool = False) -> list[RunSummary]:
     """``evoseed train``: run ``replications`` seeds (seed, seed + 1, ...) on every rank of ``comm``.
 
     With ``resume``, ``outdir`` is a folder an earlier ``evoseed train`` wrote: finished seeds are
     skipped, an interrupted one continues from its checkpoint, the rest start; ``config_path``
-    (optional then) may change only the keys that do not alter the run.
+    (optional then) may change only the keys that do not alter the run. Without ``resume``, the
+    files of an earlier run of the same seeds in ``outdir`` are replaced only with ``overwrite``.
     """
     if comm is None:
         from evoseed.parallel import get_communicator
 
         comm = get_communicator()
     config, out_path, manifest = _agree_on_setup(
-        comm, lambda: _setup(config_path, outdir, comm, maxmsteps, resume, seed, replications, max_generations))
+        comm, lambda: _setup(config_path, outdir, comm, maxmsteps, resume, seed, replications, max_generations,
+                             overwrite))
     first_seed, replications = int(manifest["seed"]), int(manifest["replications"])
     max_generations = manifest.get("max_generations")
 
