@@ -195,6 +195,9 @@ def test_plain_resume_runs_on_as_many_workers_as_before(tmp_path, uninterrupted)
     assert proc.returncode == 0, proc.stderr
     assert "2 rank(s)" in proc.stdout
     outputs_equal(out, reference)
+    proc = run("train", "--resume", out)  # finished: nothing to do, and MPI's resources are released cleanly
+    assert proc.returncode == 0 and "already finished" in proc.stdout
+    assert proc.stderr == "", proc.stderr
 
 
 def test_killed_launcher_takes_its_ranks_down_with_a_checkpoint(tmp_path, uninterrupted):

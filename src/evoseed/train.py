@@ -333,7 +333,7 @@ def refuse_to_overwrite(out: Path, seed: int, replications: int) -> None:
     """A fresh run must not replace the files of an earlier run of the same seeds (other seeds
     may share the folder, as in evorobotpy)."""
     found = [name.format(s=s) for s in range(seed, seed + replications) for name in RUN_FILES
-             if (out / name.format(s=s)).exists()]
+             if (out / name.format(s=s)).is_file()]
     if found:
         more = f" and {len(found) - 2} more" if len(found) > 2 else ""
         raise EvoseedError(f"-d {out}: already holds a run of this seed ({', '.join(found[:2])}{more}); continue "
@@ -425,7 +425,8 @@ def train(config_path: str | None, seed: int = 1, replications: int = 1, outdir:
             for r in range(replications):
                 run = Run(config, first_seed + r, out_path, comm, quiet=quiet, out=out,
                           max_generations=max_generations, stop=stop)
-                if resume and _resume_seed(run, comm, out) == "finished":
+                if resume and _resume_seed(run, comm, out) == "finished":  # every rank reads the same checkpoint
+                    run.evaluator.close()
                     continue
                 summary = run.run()
                 summaries.append(summary)
