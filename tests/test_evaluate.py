@@ -56,7 +56,25 @@ def test_dynamic_equals_static(monkeypatch, same, candidate_bytes):
     assert len(set(np.diff(evaluator._sample_edges[0]).tolist())) > 1  # really several chunk sizes
 
 
-def test_auto_split_is_dynamic_in_shared_mode_and_pairs_in_reduce_mode():
+def test_auto_split_is_dynamic_in_both_noise_modes():
     task = Task(parse_config(CONFIG.format(same=1, split="auto"), "a.ini"))
     assert make_evaluator(task, 1, SerialCommunicator(), "shared", "auto").split == "dynamic"
-    assert make_evaluator(task, 1, SerialCommunicator(), "reduce", "auto").split == "pairs"
+    assert make_evaluator(task, 1, SerialCommunicator(), "reduce", "auto").split == "dynamic"
+
+
+@pytest.mark.parametrize("candidate_bytes", [None, 1])
+def test_dynamic_reduce_mode_owns_every_pair_once(monkeypatch, candidate_bytes):
+    """In reduce mode a pair's noise is summed where the first episode of its +eps ran: over the
+    chunks of a generation, every pair exactly once (so the ranks' integer sums add up to all)."""
+    if candidate_bytes is not None:
+        monkeypatch.setattr(dynamic, "CANDIDATE_BYTES", candidate_bytes)
+    task = Task(parse_config(CONFIG.format(same=1, split="dynamic"), "r.ini"))
+    evaluator = make_evaluator(task, 3, SerialCommunicator(), "reduce", "dynamic")
+    es = OpenAIES(task.initial_params(3), pairs=5, noise_std=0.02, stepsize=0.01, seed=3)
+    s = evaluator.samples_and_centroid(es)
+    assert len(evaluator._owned_pairs) == len(evaluator._sample_edges[0]) - 1  # one entry per chunk
+    np.testing.assert_array_equal(np.concatenate(evaluator._owned_pairs), np.arange(5))
+    w_b = np.linspace(-0.5, 0.5, 5)
+    static = GenerationEvaluator(task, 3, SerialCommunicator(), "reduce", "pairs")
+    np.testing.assert_array_equal(evaluator.noise_sum(es)(1, w_b), static.noise_sum(es)(1, w_b))
+    assert s.fitness.shape == (10,)

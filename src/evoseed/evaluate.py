@@ -68,11 +68,24 @@ def resolve_noise_mode(mode: str, nparams: int) -> str:
 
 
 def resolve_split(split: str, noise_mode: str) -> str:
-    """``auto``: ``dynamic`` (measured: the least waiting, README.md) unless the noise is reduced,
-    which needs each rank's pairs fixed (``pairs``)."""
-    if split == "auto":
-        return "pairs" if noise_mode == "reduce" else "dynamic"
-    return split
+    """``auto`` is ``dynamic`` (measured: the least waiting, README.md), in either noise mode."""
+    return "dynamic" if split == "auto" else split
+
+
+def reduced_noise_sum(evaluator, es, pairs: np.ndarray):
+    """``noise_sum`` of the reduce mode: this rank sums the quantised weighted noise of ``pairs``
+    (exact int64), one Allreduce adds the ranks' sums; any partition of the pairs over the ranks
+    gives the same integers. Times land in ``evaluator.last_noise_sum_times``."""
+
+    def reduced(generation: int, w_b: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        local = es._noise.quantized_sum(generation, pairs, w_b[pairs])
+        t1 = time.perf_counter()
+        total = evaluator.comm.allreduce_sum_int64(local)
+        evaluator.last_noise_sum_times = (t1 - t0, time.perf_counter() - t1)
+        return total.astype(np.float64) / float(2**philox.QUANTUM_BITS)
+
+    return reduced
 
 
 def values_sent_per_rank(pairs: int, episodes: int, nttrials: int, size: int, split: str) -> float:
@@ -96,8 +109,7 @@ def make_evaluator(task: Task, seed: int, comm, noise_mode: str = "shared", spli
     if split == "dynamic":
         from evoseed.evaluate_dynamic import DynamicEvaluator
 
-        assert noise_mode == "shared", "checked by train._setup"
-        return DynamicEvaluator(task, seed, comm)
+        return DynamicEvaluator(task, seed, comm, noise_mode)
     return GenerationEvaluator(task, seed, comm, noise_mode, split)
 
 
@@ -208,17 +220,7 @@ class GenerationEvaluator:
         """The ``noise_sum`` for :meth:`OpenAIES.tell` in ``reduce`` mode (None in ``shared`` mode)."""
         if self.noise_mode != "reduce":
             return None
-        pairs = self.mine.pairs
-
-        def reduced(generation: int, w_b: np.ndarray) -> np.ndarray:
-            t0 = time.perf_counter()
-            local = es._noise.quantized_sum(generation, pairs, w_b[pairs])
-            t1 = time.perf_counter()
-            total = self.comm.allreduce_sum_int64(local)
-            self.last_noise_sum_times = (t1 - t0, time.perf_counter() - t1)
-            return total.astype(np.float64) / float(2**philox.QUANTUM_BITS)
-
-        return reduced
+        return reduced_noise_sum(self, es, self.mine.pairs)
 
     def generalisation(self, params_n: np.ndarray) -> tuple[float, int, PhaseTimes, np.ndarray]:
         """(mean return, steps, times, per-rank compute seconds) of the generalisation test of ``params_n``."""

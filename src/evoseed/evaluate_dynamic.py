@@ -18,7 +18,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from evoseed.es import noise
-from evoseed.evaluate import CANDIDATE_BYTES, PhaseTimes, SampleResults, _split_wait
+from evoseed.evaluate import CANDIDATE_BYTES, PhaseTimes, SampleResults, _split_wait, reduced_noise_sum
 from evoseed.schedule import guided_chunks, node_ranges, sample_items
 from evoseed.task import Task
 
@@ -27,10 +27,8 @@ class DynamicEvaluator:
     """The interface of :class:`evoseed.evaluate.GenerationEvaluator`, with chunks taken on demand."""
 
     split = "dynamic"
-    noise_mode = "shared"
-    last_noise_sum_times = (0.0, 0.0)
 
-    def __init__(self, task: Task, seed: int, comm):
+    def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared"):
         config = task.config
         self.task = task
         self.seed = seed
@@ -39,6 +37,9 @@ class DynamicEvaluator:
         self.ntrials = config.policy.ntrials
         self.nttrials = config.policy.nttrials
         self.same_conditions = bool(config.adapt.sameenvcond)
+        self.noise_mode = noise_mode
+        self.last_noise_sum_times = (0.0, 0.0)
+        self._owned_pairs: list[np.ndarray] = []  # reduce mode: pairs whose noise this rank sums
         groups = comm.node_groups()
         self._node_of_rank = {r: k for k, g in enumerate(groups) for r in g}
         self._node = self._node_of_rank[comm.rank]
@@ -115,9 +116,12 @@ class DynamicEvaluator:
         generation = es.state.generation + 1
         E, B = self.ntrials, self.pairs
         centroid_states = self.task.episode_conditions(self.seed, noise.EPISODES, generation, episodes=E)
+        self._owned_pairs = []
 
         def run_chunk(lo: int, hi: int):
             tb = time.perf_counter()
+            # reduce mode: a pair's noise is summed by the rank that ran the first episode of its +eps
+            self._owned_pairs.append(np.arange(-(-lo // (2 * E)), min(B, (hi - 1) // (2 * E) + 1)))
             genotype, episode = self._sample_genotype[lo:hi], self._sample_episode[lo:hi]
             first, last = int(genotype[0]), int(genotype[-1])
             pairs = np.arange(first // 2, min(last, 2 * B - 1) // 2 + 1) if first < 2 * B else np.arange(0)
@@ -149,7 +153,12 @@ class DynamicEvaluator:
         self.counter.close()
 
     def noise_sum(self, es):
-        return None  # shared mode: OpenAIES.tell regenerates every pair
+        """None in shared mode (OpenAIES.tell regenerates every pair); in reduce mode the sum over
+        the pairs this rank owned in the generation just evaluated."""
+        if self.noise_mode != "reduce":
+            return None
+        owned = np.concatenate(self._owned_pairs) if self._owned_pairs else np.zeros(0, dtype=np.int64)
+        return reduced_noise_sum(self, es, owned.astype(np.int64))
 
     def generalisation(self, params_n: np.ndarray) -> tuple[float, int, PhaseTimes, np.ndarray]:
         """(mean return, steps, times, per-rank compute seconds) of the generalisation test of ``params_n``."""

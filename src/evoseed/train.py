@@ -371,9 +371,10 @@ def _setup(config_path: str | None, outdir: str, comm, maxmsteps: float | None, 
             if path.exists():
                 load_fitting_checkpoint(path, config, task.nparams)
     split = config.adapt.split
-    if resolve_noise_mode(config.adapt.noise_mode, task.nparams) == "reduce" and split in ("episodes", "dynamic"):
+    if resolve_noise_mode(config.adapt.noise_mode, task.nparams) == "reduce" and split == "episodes":
         raise EvoseedError(f"{config.path}: [ADAPT] split = {split} does not go with noise_mode = reduce "
-                           f"(in reduce mode a rank sums the noise of its own pairs: use split = pairs or auto)")
+                           f"(in reduce mode a rank sums the noise of whole pairs: use split = auto, dynamic "
+                           f"or pairs)")
     manifest = dict(manifest, workers=comm.size)  # what a plain --resume starts again
     if comm.rank == 0:
         ensure_output_dir(out)
