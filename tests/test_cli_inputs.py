@@ -22,7 +22,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import zipfile
 from dataclasses import fields
 from pathlib import Path
 

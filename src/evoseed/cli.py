@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from evoseed.errors import EvoseedError
 
@@ -155,7 +154,7 @@ def _check_bench_arguments(args, ranks: tuple[int, ...]) -> None:
     """``bench``'s numbers, checked up front (a bad one would otherwise fail inside a benchmark run)."""
     import math
 
-    from evoseed.train import check_worker_count
+    from evoseed.launch import check_worker_count
 
     if not ranks or min(ranks) < 1:
         raise EvoseedError(f"--ranks {args.ranks!r}: rank counts must be positive integers, e.g. 1,2,4")
@@ -169,99 +168,24 @@ def _check_bench_arguments(args, ranks: tuple[int, ...]) -> None:
 
 
 def _train(args, argv: list[str]) -> int:
+    from evoseed.launch import launch_workers, workers_before
     from evoseed.parallel import launched_by_mpi
-    from evoseed.train import train
 
     if args.resume is not None and args.workers is None and not launched_by_mpi():
-        args.workers = _workers_before(args.resume)
+        args.workers = workers_before(args.resume)
     if args.workers is not None and args.workers > 1:
         if launched_by_mpi():
             raise EvoseedError("-w: evoseed is already running under an MPI launcher; use either -w N or mpiexec -n N")
-        return _launch_workers(args, argv)
+        return launch_workers(args, argv)
     if args.resume is None and args.config is None:
         raise EvoseedError("train: give a config with -f CONFIG (or --resume OUTDIR)")
+    from evoseed.train import train
+
     train(args.config, seed=args.seed, replications=args.replications,
           outdir=args.resume if args.resume is not None else args.outdir, quiet=args.quiet,
           maxmsteps=args.maxmsteps, max_generations=args.max_generations, resume=args.resume is not None,
           overwrite=args.overwrite)
     return 0
-
-
-def _workers_before(outdir: str) -> int | None:
-    """The worker count the run in ``outdir`` last ran on (its manifest), at most this machine's
-    cores, so that a plain ``--resume`` continues at the same speed (the run is the same on any
-    count); None if unknown (train then reports what is wrong with the folder)."""
-    import os
-
-    from evoseed.io.checkpoint import read_manifest
-
-    try:
-        workers = read_manifest(Path(outdir)).get("workers")
-    except EvoseedError:
-        return None
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        return None
-    return min(workers, os.cpu_count() or 1)
-
-
-def _launch_workers(args, argv: list[str]) -> int:
-    """Re-run this same command under ``mpiexec -n N`` (checked here first, once).
-
-    SIGINT/SIGTERM sent to this process are passed on to the launcher, which passes them to every
-    rank; the ranks then stop together after the current generation and write a checkpoint.
-    mpiexec runs in a process group of its own, so that a signal sent to this command's group
-    (Ctrl-C in a terminal, ``kill -- -PGID``, a job manager) reaches it once, through us: Hydra
-    takes a second SIGINT as "abort now". It gets no stdin (it would stop in a background group)
-    and, on Linux, SIGTERM should this process die without passing anything on.
-    """
-    import signal
-    import subprocess
-
-    from evoseed.config import load_config
-    from evoseed.io.files import ensure_output_dir
-    from evoseed.task import Task
-    from evoseed.train import check_worker_count, find_mpiexec, override_budget
-
-    check_worker_count(args.workers)
-    if args.resume is None:
-        Task(override_budget(load_config(args.config), args.maxmsteps))
-        ensure_output_dir(args.outdir)
-    child_argv = []
-    skip = False
-    for a in argv:
-        if skip:
-            skip = False
-            continue
-        if a in ("-w", "--workers"):
-            skip = True
-            continue
-        if a.startswith("--workers=") or (a.startswith("-w") and a[2:].isdigit()):
-            continue
-        child_argv.append(a)
-    command = [find_mpiexec(), "-n", str(args.workers), sys.executable, "-m", "evoseed", *child_argv]
-    child = subprocess.Popen(command, stdin=subprocess.DEVNULL, process_group=0, preexec_fn=_terminate_with_parent)
-
-    def forward(signum, _frame):
-        child.send_signal(signum)
-
-    previous = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        return child.wait()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-
-
-def _terminate_with_parent() -> None:
-    """In the child, before exec: ask Linux for SIGTERM when the parent dies (prctl
-    PR_SET_PDEATHSIG); elsewhere, nothing."""
-    import ctypes
-    import signal
-
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 if __name__ == "__main__":

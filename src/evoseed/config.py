@@ -21,7 +21,7 @@ import re
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, ClassVar, Collection
 
-from .errors import ConfigError
+from .errors import ConfigError, EvoseedError
 
 __all__ = ["AdaptConfig", "PolicyConfig", "Config", "load_config", "parse_config"]
 
@@ -421,3 +421,13 @@ def _syntax_problem(err: configparser.Error, text: str) -> str:
         return (f"line {lineno}: {_clip(line)!r} is not 'key = value', a [SECTION] header "
                 f"or a comment{tail}")
     return str(err)
+
+
+def override_budget(config: Config, maxmsteps: float | None) -> Config:
+    """The config with ``[ADAPT] maxmsteps`` replaced (command-line override), validated."""
+    if maxmsteps is None:
+        return config
+    try:
+        return dataclasses.replace(config, adapt=dataclasses.replace(config.adapt, maxmsteps=maxmsteps))
+    except EvoseedError as err:
+        raise ConfigError(f"--maxmsteps {maxmsteps}: {err}") from None

@@ -9,16 +9,15 @@ across ranks every ``checksumeach`` generations. Rank 0 alone prints and writes 
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import time
 import traceback
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from evoseed.config import Config, load_config
+from evoseed.config import Config, load_config, override_budget
 from evoseed.errors import EvoseedError
 from evoseed.es import OpenAIES
 from evoseed.evaluate import PhaseTimes, make_evaluator, resolve_noise_mode
@@ -315,16 +314,6 @@ def copy_config(config: Config, outdir: Path) -> None:
     write_bytes_atomic(target, source.read_bytes())
 
 
-def override_budget(config: Config, maxmsteps: float | None) -> Config:
-    """The config with ``[ADAPT] maxmsteps`` replaced (command-line override), validated."""
-    if maxmsteps is None:
-        return config
-    try:
-        return replace(config, adapt=replace(config.adapt, maxmsteps=maxmsteps))
-    except EvoseedError as err:
-        raise EvoseedError(f"--maxmsteps {maxmsteps}: {err}") from None
-
-
 #: files of seed s that say a run of that seed is in a folder (evorobotpy's, and the checkpoint)
 RUN_FILES = ("checkpointS{s}.npz", "statS{s}.npy", "bestgS{s}.npy", "S{s}.fit")
 
@@ -480,33 +469,3 @@ def _resume_seed(run: Run, comm, out) -> str:
             out(f"seed {run.seed}: already finished ({run.es.state.generation} generations)")
         return "finished"
     return "resumed"
-
-
-#: ``-w`` starts processes on this machine only: at most this many per core (oversubscribed).
-MAX_WORKERS_PER_CORE = 8
-
-
-def check_worker_count(workers: int) -> None:
-    """Refuse a ``-w`` the local launch cannot honour: beyond a Slurm allocation, or far beyond the cores."""
-    slurm_tasks = os.environ.get("SLURM_NTASKS")
-    if slurm_tasks and slurm_tasks.isdigit() and workers > int(slurm_tasks):
-        raise EvoseedError(f"-w {workers}: the Slurm allocation has {slurm_tasks} tasks; ask for more "
-                           f"(sbatch -n {workers}) or use -w {slurm_tasks}")
-    cores = os.cpu_count() or 1
-    if workers > MAX_WORKERS_PER_CORE * cores:
-        raise EvoseedError(f"-w {workers}: this machine has {cores} cores and -w starts processes here only "
-                           f"(at most {MAX_WORKERS_PER_CORE * cores}); for more, launch on many machines with "
-                           f"mpiexec -f HOSTFILE -n {workers} evoseed train ... or srun")
-
-
-def find_mpiexec() -> str:
-    """The ``mpiexec`` installed next to this Python (PyPI's mpich wheel), else the one on PATH."""
-    import sys
-
-    here = Path(sys.executable).parent / "mpiexec"
-    if here.exists():
-        return str(here)
-    found = shutil.which("mpiexec")
-    if found is None:
-        raise EvoseedError("-w: no mpiexec found; install MPI with 'pip install mpich' (or your cluster's MPI)")
-    return found
