@@ -74,16 +74,19 @@ class MPICommunicator:
 
 
 class _NodeCounter:
-    """One int64 in a window on the node's first rank, taken with MPI_Fetch_and_op.
+    """One int64 in a shared-memory window (``MPI_Win_allocate_shared``) of the node's ranks, on
+    the node's first rank, taken with ``MPI_Fetch_and_op``.
 
-    The window lives in the node's shared memory, so the atomic add is done by the caller's
-    process without the owner having to call MPI (measured with MPICH: ~2 us while the owner
-    computes). The epoch stays open (Lock_all) for the life of the run.
+    A shared window is served by the MPI library's shared-memory RMA path (MPICH's, Open MPI's
+    osc/sm), so the caller's process does the atomic add itself and the owner need not call MPI:
+    measured with MPICH, ~2 us while the owner computes (tests/test_parallel.py). An MPI without
+    that path would make a take wait until the owner's next call into MPI (its own next take, at
+    the latest its gather): slower, never stuck. The epoch stays open (Lock_all) for the run.
     """
 
     def __init__(self, MPI, node):
         self._MPI = MPI
-        self.window = MPI.Win.Allocate(8 if node.Get_rank() == 0 else 0, 8, comm=node)
+        self.window = MPI.Win.Allocate_shared(8 if node.Get_rank() == 0 else 0, 8, comm=node)
         if node.Get_rank() == 0:
             np.frombuffer(self.window.tomemory(), dtype=np.int64)[0] = 0
         node.Barrier()
