@@ -19,7 +19,7 @@ from evoseed.es import noise
 from evoseed.kernel import DoublePoleKernel
 from evoseed.policies import LSTM
 from evoseed.rollout import run_double_pole_episodes
-from evoseed.evaluate import resolve_noise_mode, resolve_split, values_sent_per_rank
+from evoseed.evaluate import resolve_split, values_sent_per_rank
 from evoseed.task import episode_states
 
 
@@ -172,7 +172,7 @@ def bench_large(sizes=(541, 10**4, 10**5, 10**6), ranks: int = 2, pairs: int = 5
                 log = _read_log(outdir / "S1.csv")
                 keep = slice(1, None)
                 B, n = pairs, 5 * hiddens + 1
-                split = resolve_split("auto", mode)
+                split = resolve_split("auto")
                 sent = 8 * values_sent_per_rank(B, 1, 0, ranks, split) + (8 * n if mode == "reduce" else 0)
                 rows.append({"nparams": n, "mode": mode, "ranks": ranks,
                              "generation_ms": 1e3 * float(log["seconds"][keep].mean()),
@@ -195,7 +195,7 @@ def _train_row(outdir: Path, seed: int, n: int, wall: float, cores: int, cfg, ta
     log = _read_log(outdir / f"S{seed}.csv")
     gens = len(log["generation"])
     thirds = np.array_split(np.arange(gens), 3)
-    used = resolve_split(cfg.adapt.split, resolve_noise_mode(cfg.adapt.noise_mode, task.nparams))
+    used = resolve_split(cfg.adapt.split)
     sent_values = values_sent_per_rank(cfg.adapt.pairs, cfg.policy.ntrials, cfg.policy.nttrials, n, used)
     return {
         "ranks": n, "oversubscribed": n > cores, "wall_s": wall, "generations": gens,

@@ -89,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("-f", "--config", default=None, help="train: the config (default configs/ErDpole.ini)")
     bench.add_argument("--ranks", default="1,2,4,8", help="train: rank counts, comma-separated (default 1,2,4,8)")
     bench.add_argument("--maxmsteps", type=float, default=20.0, help="train: budget of each run (default 20)")
-    bench.add_argument("--split", choices=["episodes", "pairs"], default=None,
+    bench.add_argument("--split", choices=["dynamic", "episodes", "pairs"], default=None,
                        help="train: force how work is shared out (default: the config's split)")
     bench.add_argument("--repeat", type=_positive_int, default=1,
                        help="train: run each rank count this many times, interleaved; report the median")

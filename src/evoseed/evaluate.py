@@ -67,7 +67,7 @@ def resolve_noise_mode(mode: str, nparams: int) -> str:
     return mode
 
 
-def resolve_split(split: str, noise_mode: str) -> str:
+def resolve_split(split: str) -> str:
     """``auto`` is ``dynamic`` (measured: the least waiting, README.md), in either noise mode."""
     return "dynamic" if split == "auto" else split
 
@@ -105,7 +105,7 @@ def values_sent_per_rank(pairs: int, episodes: int, nttrials: int, size: int, sp
 def make_evaluator(task: Task, seed: int, comm, noise_mode: str = "shared", split: str = "auto"):
     """The evaluator of a run: :class:`GenerationEvaluator` (static splits) or
     :class:`evoseed.evaluate_dynamic.DynamicEvaluator`."""
-    split = resolve_split(split, noise_mode)
+    split = resolve_split(split)
     if split == "dynamic":
         from evoseed.evaluate_dynamic import DynamicEvaluator
 
@@ -113,15 +113,11 @@ def make_evaluator(task: Task, seed: int, comm, noise_mode: str = "shared", spli
     return GenerationEvaluator(task, seed, comm, noise_mode, split)
 
 
-class GenerationEvaluator:
-    """Evaluates the samples, the centroid and the generalisation test of a run on this rank.
+class Evaluator:
+    """What every evaluator of a run holds: the task, the keys, this rank's communicator, the
+    config's sizes, and the reduce mode's last (noise, comm) seconds."""
 
-    A static split, fixed for the run: ``pairs`` (the one ``noise_mode = reduce`` needs) gives each
-    rank whole pairs, so it builds only its own candidates; ``episodes`` deals out single episodes.
-    The default in shared mode is the dynamic split (:mod:`evoseed.evaluate_dynamic`).
-    """
-
-    def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared", split: str = "auto"):
+    def __init__(self, task: Task, seed: int, comm, noise_mode: str):
         config = task.config
         self.task = task
         self.seed = seed
@@ -131,8 +127,22 @@ class GenerationEvaluator:
         self.nttrials = config.policy.nttrials
         self.same_conditions = bool(config.adapt.sameenvcond)
         self.noise_mode = noise_mode
-        if split == "auto":
-            split = "pairs"
+        self.last_noise_sum_times = (0.0, 0.0)
+
+    def close(self) -> None:
+        """Release what the evaluator holds (collective: every rank at the same point)."""
+
+
+class GenerationEvaluator(Evaluator):
+    """Evaluates the samples, the centroid and the generalisation test of a run on this rank.
+
+    A static split, fixed for the run: ``pairs`` (the one ``noise_mode = reduce`` needs) gives each
+    rank whole pairs, so it builds only its own candidates; ``episodes`` deals out single episodes.
+    The default in shared mode is the dynamic split (:mod:`evoseed.evaluate_dynamic`).
+    """
+
+    def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared", split: str = "pairs"):
+        super().__init__(task, seed, comm, noise_mode)
         assert not (noise_mode == "reduce" and split != "pairs"), "checked by train._setup"
         self.split = split
         self.shares = SPLITS[split](self.pairs, self.ntrials, comm.size)
@@ -155,7 +165,6 @@ class GenerationEvaluator:
             self._chunks.append((self.mine.pairs[start:stop], items, self._item_rows[items] - 2 * start))
         self._centroid_items = np.flatnonzero(self._item_rows == 2 * npairs)
         self._buffer = np.empty((2 * min(per_chunk, max(npairs, 1)), task.nparams))  # kept: no page faults
-        self.last_noise_sum_times = (0.0, 0.0)
         self.gen_blocks = split_episodes(self.nttrials, comm.size)
         self.gen_counts = [len(b) + 2 for b in self.gen_blocks]
         self.gen_states = task.episode_conditions(seed, noise.GENERALISATION, episodes=self.nttrials)
@@ -212,9 +221,6 @@ class GenerationEvaluator:
         wait, comm = _split_wait(t3 - t2, compute_r, self.comm.rank)
         times = PhaseTimes(noise=t1 - t0, evaluate=t2 - t1, wait=wait, comm=comm)
         return SampleResults(fitness, float(returns_ce[-1].mean()), steps_total, times, compute_r, stop_requested)
-
-    def close(self) -> None:
-        pass
 
     def noise_sum(self, es):
         """The ``noise_sum`` for :meth:`OpenAIES.tell` in ``reduce`` mode (None in ``shared`` mode)."""

@@ -18,27 +18,18 @@ from typing import Callable, Iterator
 import numpy as np
 
 from evoseed.es import noise
-from evoseed.evaluate import CANDIDATE_BYTES, PhaseTimes, SampleResults, _split_wait, reduced_noise_sum
+from evoseed.evaluate import CANDIDATE_BYTES, Evaluator, PhaseTimes, SampleResults, _split_wait, reduced_noise_sum
 from evoseed.schedule import guided_chunks, node_ranges, sample_items
 from evoseed.task import Task
 
 
-class DynamicEvaluator:
+class DynamicEvaluator(Evaluator):
     """The interface of :class:`evoseed.evaluate.GenerationEvaluator`, with chunks taken on demand."""
 
     split = "dynamic"
 
     def __init__(self, task: Task, seed: int, comm, noise_mode: str = "shared"):
-        config = task.config
-        self.task = task
-        self.seed = seed
-        self.comm = comm
-        self.pairs = config.adapt.pairs
-        self.ntrials = config.policy.ntrials
-        self.nttrials = config.policy.nttrials
-        self.same_conditions = bool(config.adapt.sameenvcond)
-        self.noise_mode = noise_mode
-        self.last_noise_sum_times = (0.0, 0.0)
+        super().__init__(task, seed, comm, noise_mode)
         self._owned_pairs: list[np.ndarray] = []  # reduce mode: pairs whose noise this rank sums
         groups = comm.node_groups()
         self._node_of_rank = {r: k for k, g in enumerate(groups) for r in g}
@@ -120,8 +111,8 @@ class DynamicEvaluator:
 
         def run_chunk(lo: int, hi: int):
             tb = time.perf_counter()
-            # reduce mode: a pair's noise is summed by the rank that ran the first episode of its +eps
-            self._owned_pairs.append(np.arange(-(-lo // (2 * E)), min(B, (hi - 1) // (2 * E) + 1)))
+            if self.noise_mode == "reduce":  # a pair's noise is summed where the first episode of its +eps ran
+                self._owned_pairs.append(np.arange(-(-lo // (2 * E)), min(B, (hi - 1) // (2 * E) + 1)))
             genotype, episode = self._sample_genotype[lo:hi], self._sample_episode[lo:hi]
             first, last = int(genotype[0]), int(genotype[-1])
             pairs = np.arange(first // 2, min(last, 2 * B - 1) // 2 + 1) if first < 2 * B else np.arange(0)
