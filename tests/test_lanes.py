@@ -106,6 +106,39 @@ def test_any_lane_count_and_order_gives_the_same_items(kw):
         np.testing.assert_array_equal(shuffled[2], scalar[2][rows[order][collect[order]]])
 
 
+@pytest.mark.parametrize("lanes", [1, 7, 64])
+def test_items_fed_chunk_by_chunk_keep_the_lanes_running_and_give_the_same_items(lanes):
+    """A phase fed in chunks of 1 to 40 items (LaneStream, as the evaluator feeds it): each chunk's
+    genotypes in a buffer overwritten after every feed, the lanes running on from chunk to chunk;
+    every item's return, steps and statistics are the scalar kernel's."""
+    rng = np.random.default_rng(12)
+    net = build(NETWORKS[0])
+    params_kn = np.array([np.load(REFERENCE_DIR / f"bestgS{seed}.npy") for seed in (1, 4, 6)]
+                         + [net.xavier_init(rng) * s for s in (0.5, 1.5, 3.0)])
+    states = physics.sample_initial_states(rng, 30)
+    genotype, state = rng.integers(0, 6, 260), rng.integers(0, 30, 260)
+    collect = rng.random(260) < 0.3
+    scalar = DoublePoleRollout(net, max_steps=500).items(params_kn, states, genotype, state, collect)
+    assert len(set(scalar[1])) > 10
+    kernel = DoublePoleLanes(net, max_steps=500, lanes=lanes)
+    stream = kernel.stream(260, collect)
+    lo, busy_between_feeds = 0, []
+    while lo < 260:
+        hi = min(260, lo + int(rng.integers(1, 41)))
+        rows = np.unique(genotype[lo:hi])  # the chunk's own buffer: its genotypes only, in another order
+        buffer = params_kn[rows[::-1]].copy()
+        row_in_buffer = len(rows) - 1 - np.searchsorted(rows, genotype[lo:hi])
+        stream.feed(lo, buffer, states, row_in_buffer, state[lo:hi], item_key=genotype[lo:hi])
+        buffer[:] = np.nan  # the lanes hold their own copies of the weights
+        busy_between_feeds.append(int(stream.lane_ints[4][0]))
+        lo = hi
+    # episodes ran on across feeds (with one lane, a feed returns only once its lane is free: none)
+    assert max(busy_between_feeds) == (0 if lanes == 1 else lanes - 1)
+    ours = stream.finish()
+    for a, b in zip(ours, scalar):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_edge_cases_fewer_items_than_lanes_none_and_non_finite_starts():
     net = build(NETWORKS[0])
     kernel = DoublePoleLanes(net, max_steps=300, lanes=16)

@@ -81,6 +81,10 @@ class Task:
         ``item_condition[i]`` (:meth:`evoseed.rollouts.Rollout.items`)."""
         return self.rollout.items(params_kn, conditions, item_genotype, item_condition, item_collect)
 
+    def stream(self, items: int, item_collect=None):
+        """A phase's ``items`` items, fed chunk by chunk (:class:`evoseed.rollouts.ItemStream`)."""
+        return self.rollout.stream(items, item_collect)
+
     def episodes(self, params_n: np.ndarray, conditions_e: np.ndarray):
         """Per-episode (returns, steps) of one genotype."""
         return self.rollout.episodes(params_n, conditions_e)

@@ -175,11 +175,12 @@ class Evaluator:
             table, offset = self._conditions(generation, first, last, centroid_conditions)
             item_condition = episode if offset is None else (genotype - offset) * E + episode
             built = time.perf_counter() - started
-            returns, steps, stats = self.task.items(params, table, item_row, item_condition,
-                                                    None if collect is None else collect[lo:hi])
-            return returns, int(steps.sum()), built, stats
+            stream.feed(lo, params, table, item_row, item_condition, item_key=genotype)
+            return built
 
-        phase = run_phase(self.comm, self.sample_chunks, self.taker, run_chunk, stop, collect, self.stats_width)
+        stream = self.task.stream(self.sample_chunks.items, collect)
+        phase = run_phase(self.comm, self.sample_chunks, self.taker, run_chunk, stream, stop, collect,
+                          self.stats_width)
         returns_ce = phase.returns.reshape(2 * B + 1, E)
         return SampleResults(returns_ce[:-1].mean(axis=1), float(returns_ce[-1].mean()), phase.steps, phase.times,
                              phase.rank_seconds, phase.stop, phase.stats)
@@ -191,12 +192,15 @@ class Evaluator:
         collect = self.collecting(generation, 1, self.nttrials)
         params = np.asarray(params_n, dtype=np.float64)[None, :]
 
-        def run_chunk(lo: int, hi: int):
-            returns, steps, stats = self.task.items(params, self.test_conditions[lo:hi], np.zeros(hi - lo, np.int64),
-                                                    np.arange(hi - lo), None if collect is None else collect[lo:hi])
-            return returns, int(steps.sum()), 0.0, stats
+        one = np.zeros(self.nttrials, np.int64)
 
-        phase = run_phase(self.comm, self.test_chunks, self.taker, run_chunk, collect=collect, width=self.stats_width)
+        def run_chunk(lo: int, hi: int):
+            stream.feed(lo, params, self.test_conditions[lo:hi], one[:hi - lo], np.arange(hi - lo))
+            return 0.0
+
+        stream = self.task.stream(self.nttrials, collect)
+        phase = run_phase(self.comm, self.test_chunks, self.taker, run_chunk, stream, collect=collect,
+                          width=self.stats_width)
         return TestResults(float(phase.returns.mean()), phase.steps, phase.times, phase.rank_seconds, phase.stats)
 
     # -- the update's noise sum -------------------------------------------------------------------

@@ -1,7 +1,9 @@
 """One phase of a generation on this rank: run the chunks it takes, time them, gather everyone's.
 
 The phase runner owns the timing (work, waiting for the slowest rank, moving data) and the one
-exchange of :mod:`evoseed.evaluation.wire`; what a chunk computes is the caller's ``run_chunk``.
+exchange of :mod:`evoseed.evaluation.wire`; what a chunk computes is the caller's ``feed_chunk``, which
+hands the chunk's items to the phase's stream (:class:`evoseed.rollouts.ItemStream`): the lane kernel
+keeps running episodes from one chunk to the next and is drained once, at the phase's end.
 """
 
 from __future__ import annotations
@@ -39,9 +41,9 @@ class PhaseResult:
     stats: np.ndarray  # (collecting items, width) observation statistics, in item order
 
 
-#: ``run_chunk(lo, hi)`` evaluates items [lo, hi): (returns (hi - lo,), steps, seconds spent building
-#: candidates, statistics rows of the chunk's collecting items)
-RunChunk = Callable[[int, int], tuple[np.ndarray, int, float, np.ndarray]]
+#: ``feed_chunk(lo, hi)`` hands items [lo, hi) to the phase's stream (building their candidates first) and
+#: returns the seconds spent building candidates
+FeedChunk = Callable[[int, int], float]
 
 
 def chunk_items(edges: np.ndarray, chunk_ids: np.ndarray) -> np.ndarray:
@@ -55,30 +57,31 @@ def chunk_items(edges: np.ndarray, chunk_ids: np.ndarray) -> np.ndarray:
     return np.repeat(lo - starts, lengths) + np.arange(int(lengths.sum()), dtype=np.int64)
 
 
-def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, run_chunk: RunChunk, stop: bool = False,
+def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChunk, stream, stop: bool = False,
               collect: np.ndarray | None = None, width: int = 0) -> PhaseResult:
-    """Take and run chunks until the node's are gone, then exchange reports and place every return
-    (and every statistics row of the items ``collect`` flags, rows ``width`` wide) in item order."""
+    """Take chunks until the node's are gone, feeding each to ``stream`` (an
+    :class:`evoseed.rollouts.ItemStream` of the phase's items), finish it, then exchange reports and
+    place every return (and every statistics row of the items ``collect`` flags, rows ``width``
+    wide) in item order."""
     t0 = time.perf_counter()
     node = chunks.node_of_rank[comm.rank]
-    done, returns, stats, steps, building = [], [], [], 0, 0.0
+    done, building = [], 0.0
     for j in taker.take(chunks.count(node)):
-        chunk_returns, chunk_steps, built, chunk_stats = run_chunk(*chunks.bounds(comm.rank, j))
+        building += feed_chunk(*chunks.bounds(comm.rank, j))
         done.append(j)
-        returns.append(chunk_returns)
-        stats.append(chunk_stats.reshape(-1))
-        steps += chunk_steps
-        building += built
+    all_returns, all_steps, all_stats = stream.finish()
+    mine = chunk_items(chunks.edges[node], np.asarray(done, dtype=np.int64))  # this rank's items, chunk by chunk
+    flags = np.zeros(chunks.items, dtype=np.bool_) if collect is None else collect
+    row_of = np.cumsum(flags) - 1  # the row of a collecting item among all of the phase's, in item order
+    returns, steps = all_returns[mine], int(all_steps[mine].sum())
+    stats = all_stats[row_of[mine[flags[mine]]]].reshape(-1)
     t1 = time.perf_counter()
-    message = Report(np.asarray(done, dtype=np.int64), np.concatenate(returns) if returns else np.zeros(0),
-                     steps, t1 - t0, stop, np.concatenate(stats) if stats else np.zeros(0)).encode()
+    message = Report(np.asarray(done, dtype=np.int64), returns, steps, t1 - t0, stop, stats).encode()
     sizes = comm.allgather_vectors(np.array([float(message.size)]), [1] * comm.size)
     reports = Report.decode_all(comm.allgather_vectors(message, [int(s) for s in sizes]))
     t2 = time.perf_counter()
 
     placed = np.empty(chunks.items)
-    flags = np.zeros(chunks.items, dtype=np.bool_) if collect is None else collect
-    row_of = np.cumsum(flags) - 1  # the row of a collecting item among all of the phase's, in item order
     placed_stats = np.empty((int(flags.sum()), width))
     for rank, report in enumerate(reports):
         items = chunk_items(chunks.edges[chunks.node_of_rank[rank]], report.chunks)  # in the report's order

@@ -24,6 +24,10 @@ class Rollout:
         order ([sum, sum of squares, count], docs/evorobotpy_policy.md section 3)."""
         raise NotImplementedError
 
+    def stream(self, items: int, item_collect=None) -> ItemStream:
+        """A phase of ``items`` items, fed chunk by chunk (:class:`ItemStream`); results at :meth:`ItemStream.finish`."""
+        return ItemStream(self, items, item_collect)
+
     def collection(self, item_collect, items: int) -> tuple[np.ndarray, np.ndarray]:
         """(per-item flags, zeroed statistics rows: one per flagged item and one spare)."""
         from evoseed.policies.compiled import stats_size
@@ -54,3 +58,34 @@ class Rollout:
         flat = conditions.reshape((K * E,) + conditions.shape[2:])
         returns, steps, _ = self.items(params_kn, flat, np.repeat(np.arange(K), E), np.arange(K * E))
         return returns.reshape(K, E), steps.reshape(K, E)
+
+
+class ItemStream:
+    """One phase's items, fed in chunks of consecutive items, read back whole at the end.
+
+    ``feed(lo, params_kn, conditions, item_genotype, item_condition)`` hands over items lo, lo + 1, ...
+    (arguments as :meth:`Rollout.items`; ``item_key`` names each item's genotype across feeds, for
+    rollouts that keep genotypes loaded); ``finish()`` returns the phase's (returns (items,), steps
+    (items,), statistics rows of its collecting items in item order), defined for the items fed.
+    This one runs each feed at once through ``items``; the lane kernel's keeps its lanes running
+    from one feed to the next (:class:`evoseed.rollouts.lanes.LaneStream`). The caller may reuse
+    ``params_kn`` once ``feed`` returns.
+    """
+
+    def __init__(self, rollout, items: int, item_collect=None, run_items=None):
+        flags, stats = rollout.collection(item_collect, items)
+        self._items = run_items or rollout.items
+        self.rows = np.where(flags, np.cumsum(flags) - 1, -1).astype(np.int64)
+        self.returns = np.full(items, np.nan)
+        self.steps = np.zeros(items, dtype=np.int64)
+        self.stats = stats  # one spare row at the end (the kernels' scratch for items that do not collect)
+
+    def feed(self, lo, params_kn, conditions, item_genotype, item_condition, item_key=None) -> None:
+        hi = lo + len(item_genotype)
+        rows = self.rows[lo:hi]
+        returns, steps, stats = self._items(params_kn, conditions, item_genotype, item_condition, rows >= 0)
+        self.returns[lo:hi], self.steps[lo:hi] = returns, steps
+        self.stats[rows[rows >= 0]] = stats
+
+    def finish(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.returns, self.steps, self.stats[:-1]

@@ -96,11 +96,8 @@ class DoublePoleRollout(Rollout):
         self.max_steps = int(max_steps)
         self._packed = packed_weights(self.spec)
 
-    def items(self, params_kn: np.ndarray, states_s6: np.ndarray, item_genotype: np.ndarray,
-              item_state: np.ndarray, item_collect: np.ndarray | None = None):
-        """Returns and steps of single episodes: genotype row ``item_genotype[i]`` from state row
-        ``item_state[i]``, for every item i; and the observation statistics of the items with
-        ``item_collect`` (one row each, in item order)."""
+    def checked(self, params_kn, states_s6, item_genotype, item_state):
+        """The arrays of :meth:`items`, contiguous and of the kernels' dtypes, their shapes checked."""
         params_kn = np.ascontiguousarray(params_kn, dtype=np.float64)
         states_s6 = np.ascontiguousarray(states_s6, dtype=np.float64)
         item_genotype = np.ascontiguousarray(item_genotype, dtype=np.int64)
@@ -111,6 +108,14 @@ class DoublePoleRollout(Rollout):
         if item_genotype.size:
             assert 0 <= item_genotype.min() and item_genotype.max() < params_kn.shape[0]
             assert 0 <= item_state.min() and item_state.max() < states_s6.shape[0]
+        return params_kn, states_s6, item_genotype, item_state
+
+    def items(self, params_kn: np.ndarray, states_s6: np.ndarray, item_genotype: np.ndarray,
+              item_state: np.ndarray, item_collect: np.ndarray | None = None):
+        """Returns and steps of single episodes: genotype row ``item_genotype[i]`` from state row
+        ``item_state[i]``, for every item i; and the observation statistics of the items with
+        ``item_collect`` (one row each, in item order)."""
+        params_kn, states_s6, item_genotype, item_state = self.checked(params_kn, states_s6, item_genotype, item_state)
         returns = np.empty(item_genotype.shape[0])
         steps = np.empty(item_genotype.shape[0], dtype=np.int64)
         collect, stats = self.collection(item_collect, item_genotype.shape[0])

@@ -25,6 +25,7 @@ from evoseed.envs.physics import C_ACTION_OFFSET, C_FORCE_SCALE, C_SUBSTEPS, C_T
 from evoseed.policies.codes import ARCH_FEED_FORWARD, ARCH_LSTM, ARCH_RECURRENT, LINEAR, LOGISTIC, TANH
 from evoseed.policies.compiled import S_HIDDENS, S_INPUTS, S_OUTPUTS, collect_observation, normalization
 from evoseed.policies.lanes import move_lane, new_lane_buffers, policy_step_lanes, reset_lane
+from evoseed.rollouts import ItemStream
 from evoseed.rollouts.double_pole import DoublePoleRollout
 
 #: Lanes per kernel call, chosen by measurement (docs/lanes.md section 3).
@@ -34,36 +35,40 @@ _compile = njit(cache=True, error_model="numpy")
 
 
 @_compile
-def _load(lane, item, params_kn, states_s6, item_genotype, item_state, item_row, weights, positions, net_state,
-          lane_item, lane_genotype, lane_row, lane_steps):
-    """Start item ``item`` in lane ``lane``: its genotype's weights (unless already there), start
-    state, a zeroed network."""
-    g = item_genotype[item]
-    if lane_genotype[lane] != g:
+def _load(lane, item, params_kn, states_s6, item_id, item_key, item_genotype, item_state, item_row, buffers, net_state,
+          lane_ints):
+    """Start item ``item`` of this feed in lane ``lane``: its genotype's weights (unless that genotype,
+    by key, is already there), start state, a zeroed network."""
+    weights, positions = buffers[0], buffers[1]
+    lane_item, lane_key, lane_row, lane_steps = lane_ints[0], lane_ints[1], lane_ints[2], lane_ints[3]
+    key = item_key[item]
+    if lane_key[lane] != key:
+        g = item_genotype[item]
         for p in range(params_kn.shape[1]):
             weights[p, lane] = params_kn[g, p]
-        lane_genotype[lane] = g
+        lane_key[lane] = key
     for i in range(6):
         positions[i, lane] = states_s6[item_state[item], i]
     reset_lane(net_state, lane)
-    lane_item[lane] = item
+    lane_item[lane] = item_id[item]
     lane_row[lane] = item_row[item]
     lane_steps[lane] = 0
 
 
 @_compile
-def _move(source, target, weights, positions, net_state, lane_item, lane_genotype, lane_row, lane_steps):
+def _move(source, target, buffers, net_state, lane_ints):
     """Lane ``source``'s episode, mid-way, into lane ``target``."""
-    if lane_genotype[target] != lane_genotype[source]:
+    weights, positions = buffers[0], buffers[1]
+    lane_key = lane_ints[1]
+    if lane_key[target] != lane_key[source]:
         for p in range(weights.shape[0]):
             weights[p, target] = weights[p, source]
-        lane_genotype[target] = lane_genotype[source]
+        lane_key[target] = lane_key[source]
     for i in range(6):
         positions[i, target] = positions[i, source]
     move_lane(net_state, source, target)
-    lane_item[target] = lane_item[source]
-    lane_row[target] = lane_row[source]
-    lane_steps[target] = lane_steps[source]
+    for k in (0, 2, 3):  # item, statistics row, steps
+        lane_ints[k][target] = lane_ints[k][source]
 
 
 @_compile
@@ -79,36 +84,59 @@ def advance_lanes(constants, force, positions, lanes):
 
 
 @_compile
-def rollout_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_genotype, item_state, item_row,
-                  max_steps, norm, lanes, returns_out, steps_out, stats_out, inputs, hiddens, outputs):
-    """Evaluate work items in ``lanes`` lanes: item i runs genotype ``item_genotype[i]`` from state
-    ``item_state[i]``; its observations go to row ``item_row[i]`` of ``stats_out`` (-1: none).
-    Returns and steps as :func:`evoseed.rollouts.double_pole.rollout_items`. ``inputs``, ``hiddens``,
-    ``outputs``: the spec's unit counts, compile-time constants (:func:`policy_step_lanes`)."""
+def _next(lane, busy, next_item, params_kn, states_s6, item_id, item_key, item_genotype, item_state, item_row, buffers,
+          net_state, lane_ints):
+    """Lane ``lane``'s episode has ended: load the feed's next item into it, or, with none left, move
+    the last busy lane into it. Returns (busy lanes, next item)."""
+    if next_item < item_id.shape[0]:
+        _load(lane, next_item, params_kn, states_s6, item_id, item_key, item_genotype, item_state, item_row, buffers,
+              net_state, lane_ints)
+        return busy, next_item + 1
+    last = busy - 1
+    if lane != last:
+        _move(last, lane, buffers, net_state, lane_ints)
+    return last, next_item
+
+
+@_compile
+def stream_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_id, item_key, item_genotype,
+                 item_state, item_row, max_steps, norm, drain, buffers, net_state, lane_ints, returns_out, steps_out,
+                 stats_out, inputs, hiddens, outputs):
+    """Feed items to lanes that keep their episodes between calls, and step them.
+
+    Item i of this feed is item ``item_id[i]`` of the phase: genotype row ``item_genotype[i]`` of
+    ``params_kn`` (``item_key[i]`` names that genotype across feeds, so a lane that holds it keeps its
+    weights), start state row ``item_state[i]``, statistics row ``item_row[i]`` of ``stats_out`` (-1:
+    none). Results go to ``returns_out`` and ``steps_out`` at the phase's item index, as
+    :func:`evoseed.rollouts.double_pole.rollout_items` writes them. The items go into free lanes,
+    then the lanes step; a lane whose episode ends takes the next item. Once every item of the feed
+    is in a lane, the call returns as soon as a lane is free (``drain`` false: the caller feeds the
+    next chunk, so lanes never wait for a whole chunk to end), or runs every busy lane to its end
+    (``drain`` true). ``buffers`` = (weights, positions, observations, force, gate sums, accumulator),
+    ``net_state`` the lanes' network state, ``lane_ints`` = (item, genotype key, statistics row, steps,
+    busy count (1,)); ``inputs``, ``hiddens``, ``outputs``: the spec's unit counts, compile-time
+    constants (:func:`evoseed.policies.lanes.policy_step_lanes`). Returns how many items it loaded
+    (always all of the feed's)."""
     I, H, O = literally(inputs), literally(hiddens), literally(outputs)
-    items = item_genotype.shape[0]
+    weights, positions, observations, force, z, acc = buffers
+    lane_item, lane_row, lane_steps = lane_ints[0], lane_ints[2], lane_ints[3]
+    lanes = weights.shape[1]
+    items = item_id.shape[0]
     if max_steps <= 0:
         for i in range(items):
-            returns_out[i] = 0.0
-            steps_out[i] = 0
-        return
-    weights = np.zeros((params_kn.shape[1], lanes))
-    positions = np.zeros((6, lanes))
-    observations = np.zeros((I, lanes), dtype=np.float32)
-    force = np.zeros(lanes)
-    net_state, z, acc = new_lane_buffers(spec, lanes)
-    lane_item = np.zeros(lanes, dtype=np.int64)
-    lane_genotype = np.full(lanes, -1, dtype=np.int64)
-    lane_row = np.zeros(lanes, dtype=np.int64)
-    lane_steps = np.zeros(lanes, dtype=np.int64)
-    busy = min(lanes, items)  # lanes 0 .. busy - 1 run an episode
-    for lane in range(busy):
-        _load(lane, lane, params_kn, states_s6, item_genotype, item_state, item_row, weights, positions, net_state,
-              lane_item, lane_genotype, lane_row, lane_steps)
-    next_item = busy
+            returns_out[item_id[i]] = 0.0
+            steps_out[item_id[i]] = 0
+        return items
+    busy = lane_ints[4][0]  # lanes 0 .. busy - 1 run an episode
+    next_item = 0
+    while busy < lanes and next_item < items:
+        _load(busy, next_item, params_kn, states_s6, item_id, item_key, item_genotype, item_state, item_row, buffers,
+              net_state, lane_ints)
+        busy += 1
+        next_item += 1
     force_scale = constants[C_FORCE_SCALE]
     action_offset = constants[C_ACTION_OFFSET]  # 0 but on DPNV's constants: a - 0 is a, bit for bit
-    while busy > 0:
+    while busy > 0 and (drain or busy == lanes):
         # observe; an episode whose observation is not finite ends here with return nan
         ended = True
         while ended and busy > 0:
@@ -125,9 +153,8 @@ def rollout_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, i
                     ended = True
                     returns_out[lane_item[lane]] = np.nan
                     steps_out[lane_item[lane]] = lane_steps[lane]
-                    busy, next_item = _next(lane, busy, next_item, params_kn, states_s6, item_genotype, item_state,
-                                            item_row, weights, positions, net_state, lane_item, lane_genotype,
-                                            lane_row, lane_steps)
+                    busy, next_item = _next(lane, busy, next_item, params_kn, states_s6, item_id, item_key,
+                                            item_genotype, item_state, item_row, buffers, net_state, lane_ints)
         if busy == 0:
             break
         for lane in range(busy):
@@ -145,24 +172,49 @@ def rollout_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, i
             if fell or t >= max_steps:
                 returns_out[lane_item[lane]] = float(t - 1 if fell else t)
                 steps_out[lane_item[lane]] = t
-                busy, next_item = _next(lane, busy, next_item, params_kn, states_s6, item_genotype, item_state,
-                                        item_row, weights, positions, net_state, lane_item, lane_genotype, lane_row,
-                                        lane_steps)
+                busy, next_item = _next(lane, busy, next_item, params_kn, states_s6, item_id, item_key,
+                                        item_genotype, item_state, item_row, buffers, net_state, lane_ints)
+    lane_ints[4][0] = busy
+    return next_item
 
 
-@_compile
-def _next(lane, busy, next_item, params_kn, states_s6, item_genotype, item_state, item_row, weights, positions,
-          net_state, lane_item, lane_genotype, lane_row, lane_steps):
-    """Lane ``lane``'s episode has ended: load the next item into it, or, with none left, move the
-    last busy lane into it. Returns (busy lanes, next item)."""
-    if next_item < item_genotype.shape[0]:
-        _load(lane, next_item, params_kn, states_s6, item_genotype, item_state, item_row, weights, positions,
-              net_state, lane_item, lane_genotype, lane_row, lane_steps)
-        return busy, next_item + 1
-    last = busy - 1
-    if lane != last:
-        _move(last, lane, weights, positions, net_state, lane_item, lane_genotype, lane_row, lane_steps)
-    return last, next_item
+class LaneStream(ItemStream):
+    """A phase's items fed to :func:`stream_lanes` chunk by chunk: the lanes keep their episodes
+    between chunks, so they run full until the phase's last items (a chunk that ends does not wait
+    for its longest episode) and are drained once, by :meth:`finish`."""
+
+    def __init__(self, kernel: DoublePoleLanes, items: int, item_collect=None):
+        super().__init__(kernel, items, item_collect)
+        self.kernel = kernel
+        lanes, nparams = kernel.lanes, kernel.nparams
+        net_state, z, acc = new_lane_buffers(kernel.spec, lanes)
+        self.buffers = (np.zeros((nparams, lanes)), np.zeros((6, lanes)),
+                        np.zeros((len(kernel.obs_index), lanes), dtype=np.float32), np.zeros(lanes), z, acc)
+        self.net_state = net_state
+        self.lane_ints = (np.zeros(lanes, np.int64), np.full(lanes, -1, np.int64), np.zeros(lanes, np.int64),
+                          np.zeros(lanes, np.int64), np.zeros(1, np.int64))
+        self._norm = normalization(kernel.network)
+        spec = kernel.spec
+        self._run = _rollout_for_shape(int(spec[S_INPUTS]), int(spec[S_HIDDENS]), int(spec[S_OUTPUTS]))
+
+    def _call(self, lo, params_kn, states_s6, item_genotype, item_state, item_key, drain):
+        k = self.kernel
+        ids = np.arange(lo, lo + item_genotype.shape[0], dtype=np.int64)
+        loaded = self._run(k.constants, k.obs_index, k.obs_scale, k.spec, params_kn, states_s6, ids, item_key,
+                           item_genotype, item_state, self.rows[lo:lo + ids.size], k.max_steps, self._norm, drain,
+                           self.buffers, self.net_state, self.lane_ints, self.returns, self.steps, self.stats)
+        assert loaded == ids.size, (loaded, ids.size)  # the caller may reuse params_kn at once
+
+    def feed(self, lo, params_kn, conditions, item_genotype, item_condition, item_key=None):
+        params_kn, states_s6, item_genotype, item_state = self.kernel.checked(params_kn, conditions, item_genotype,
+                                                                            item_condition)
+        item_key = item_genotype if item_key is None else np.ascontiguousarray(item_key, dtype=np.int64)
+        self._call(lo, params_kn, states_s6, item_genotype, item_state, item_key, drain=False)
+
+    def finish(self):
+        none = np.zeros(0, np.int64)
+        self._call(0, np.zeros((1, self.kernel.nparams)), np.zeros((1, 6)), none, none, none, drain=True)
+        return super().finish()
 
 
 class DoublePoleLanes(DoublePoleRollout):
@@ -187,23 +239,29 @@ class DoublePoleLanes(DoublePoleRollout):
         return (network.architecture in (ARCH_FEED_FORWARD, ARCH_RECURRENT, ARCH_LSTM) and network.nbins == 1
                 and network.afunction in (LOGISTIC, TANH, LINEAR) and network.out_type in (LOGISTIC, TANH, LINEAR))
 
+    def stream(self, items: int, item_collect=None) -> LaneStream:
+        """A phase's items, fed chunk by chunk into lanes that keep running between chunks."""
+        return LaneStream(self, items, item_collect)
+
     def run_items(self, params_kn, states_s6, item_genotype, item_state, collect, returns, steps, stats):
-        rows = np.where(collect, np.cumsum(collect) - 1, -1).astype(np.int64)
-        run = _rollout_for_shape(int(self.spec[S_INPUTS]), int(self.spec[S_HIDDENS]), int(self.spec[S_OUTPUTS]))
-        run(self.constants, self.obs_index, self.obs_scale, self.spec, params_kn, states_s6, item_genotype, item_state,
-            rows, self.max_steps, normalization(self.network), self.lanes, returns, steps, stats)
+        stream = LaneStream(self, item_genotype.shape[0], collect)
+        stream.feed(0, params_kn, states_s6, item_genotype, item_state)
+        out_returns, out_steps, out_stats = stream.finish()
+        returns[:], steps[:], stats[:-1] = out_returns, out_steps, out_stats
 
 
 @functools.cache
 def _rollout_for_shape(inputs: int, hiddens: int, outputs: int):
-    """:func:`rollout_lanes` for networks of this shape, the counts compiled in as constants (one
+    """:func:`stream_lanes` for networks of this shape, the counts compiled in as constants (one
     compiled entry per shape, cached on disk like every kernel): called from Python with the shape
     as plain ints, numba would retry the call's typing with literals on every call."""
 
     @_compile
-    def rollout(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_genotype, item_state, item_row,
-                max_steps, norm, lanes, returns_out, steps_out, stats_out):
-        rollout_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_genotype, item_state,
-                      item_row, max_steps, norm, lanes, returns_out, steps_out, stats_out, inputs, hiddens, outputs)
+    def rollout(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_id, item_key, item_genotype,
+                item_state, item_row, max_steps, norm, drain, buffers, net_state, lane_ints, returns_out, steps_out,
+                stats_out):
+        return stream_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_id, item_key,
+                            item_genotype, item_state, item_row, max_steps, norm, drain, buffers, net_state,
+                            lane_ints, returns_out, steps_out, stats_out, inputs, hiddens, outputs)
 
     return rollout

@@ -107,6 +107,13 @@ class _TimedTask:
     def __getattr__(self, name):
         return getattr(self._task, name)
 
+    def stream(self, items: int, item_collect=None):
+        """Chunk by chunk through the timed ``items`` (the lanes drained at every chunk's end, as before
+        streaming: what the chunk costs of the scaling model are made of)."""
+        from evoseed.rollouts import ItemStream
+
+        return ItemStream(self._task.rollout, items, item_collect, run_items=self.items)
+
     def items(self, *args, **kwargs):
         c0, w0 = time.process_time(), time.perf_counter()
         out = self._task.items(*args, **kwargs)
