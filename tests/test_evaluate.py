@@ -9,7 +9,9 @@ from evoseed import keys
 from evoseed.config import parse_config
 from evoseed.es import OpenAIES
 from evoseed.evaluation import Evaluator
-from evoseed.evaluation.wire import Report
+from evoseed.evaluation.phase import gathered_items
+from evoseed.evaluation.schedule import PhaseChunks
+from evoseed.evaluation.wire import Gathered, Report, decode_gathered
 from evoseed.parallel import SerialCommunicator
 from evoseed.task import Task
 
@@ -99,9 +101,29 @@ def test_wire_format_round_trips_every_rank():
     reports = [Report(np.array([3, 0]), np.array([1.5, -2.0, 7.0]), 1234, 0.25, False),
                Report(np.zeros(0, dtype=np.int64), np.zeros(0), 0, 0.0, True),
                Report(np.array([1]), np.array([np.nan]), 2**52, 1e-9, False)]
-    decoded = Report.decode_all(np.concatenate([r.encode() for r in reports]))
-    assert len(decoded) == 3
-    for a, b in zip(reports, decoded):
-        np.testing.assert_array_equal(a.chunks, b.chunks)
-        np.testing.assert_array_equal(a.returns, b.returns)
-        assert (a.steps, a.seconds, a.stop) == (b.steps, b.seconds, b.stop)
+    reports[0].stats = np.arange(14.0)
+    messages = [r.encode() for r in reports]
+    decoded = decode_gathered(np.concatenate(messages), [m.size for m in messages])
+    np.testing.assert_array_equal(decoded.chunk_counts, [2, 0, 1])
+    np.testing.assert_array_equal(decoded.chunks, [3, 0, 1])
+    np.testing.assert_array_equal(decoded.returns, [1.5, -2.0, 7.0, np.nan])
+    np.testing.assert_array_equal(decoded.stats, np.arange(14.0))
+    np.testing.assert_array_equal(decoded.steps, [1234, 0, 2**52])
+    np.testing.assert_array_equal(decoded.seconds, [0.25, 0.0, 1e-9])
+    np.testing.assert_array_equal(decoded.stop, [False, True, False])
+
+
+def test_gathered_items_follow_each_ranks_node_edges():
+    """Two nodes (ranks 0, 1 and rank 2): every rank's chunk ids index its own node's edges; the items
+    come back rank by rank, chunk by chunk, as a loop over the reports lists them."""
+    chunks = PhaseChunks(100, [[0, 1], [2]])
+    taken = [[2, 0], [1, 3], [0, 2, 1]]  # chunk ids each rank ran, in its order
+    gathered = Gathered(np.array([len(t) for t in taken]), np.concatenate(taken).astype(np.int64), np.zeros(0),
+                        np.zeros(0), np.zeros(3, np.int64), np.zeros(3), np.zeros(3, bool))
+    expected = []
+    for rank, ids in enumerate(taken):
+        edges = chunks.edges[chunks.node_of_rank[rank]]
+        for j in ids:
+            expected.extend(range(edges[j], edges[j + 1]))
+    np.testing.assert_array_equal(gathered_items(chunks, gathered), expected)
+    assert chunks.edges[1][0] > 0  # the second node's range does not start at item 0

@@ -15,7 +15,8 @@ from evoseed.scale import costs as costs_mod
 from evoseed.scale.costs import CHUNK_COLUMNS, TAIL_COLUMNS, ChunkCost, lane_iterations, pairs_built
 from evoseed.scale.model import losses, predict
 from evoseed.scale.network import INFINIBAND_HDR, SHARED_MEMORY, Link, Network, flat_allgather
-from evoseed.scale.simulate import CHECKPOINT_S, CostTable, phase_edges, schedule_node, simulate_generation
+from evoseed.scale.simulate import (CHECKPOINT_S, CostTable, WhatIf, phase_edges, schedule_node, simulate_generation,
+                                    stream_node)
 
 
 def synthetic_costs(pairs=5, ntrials=4, nttrials=6, steps=10, item_s=1e-3, gap=0.0, pair=0.0, update=2e-3):
@@ -49,6 +50,36 @@ def test_schedule_by_hand():
     s = schedule_node(edges, np.zeros(6), evals, 2, take_s=tau, setup_s=setup)
     assert s.chunks.tolist() == [3, 3] and s.episodes.tolist() == [4, 4]
     assert s.seconds == pytest.approx([setup + 4 * c + 4 * tau] * 2)
+
+
+def test_streaming_lanes_by_hand():
+    """Chunks [3], [5], [2] (episode steps) on one rank of 2 lanes, an iteration costing 1 + 0.5 busy lanes:
+    fed one by one, the first waits in a lane (a lane is free), the second fills the lanes, which run 3
+    iterations (2 busy) until the 3-step episode ends; the third joins the 5-step one, 2 left: both end
+    after 2 more iterations (2 busy). Run each alone and drained, as before streaming, the chunks cost
+    3, 5 and 2 iterations at 1 busy lane."""
+    cost = ChunkCost(call=0.25, item=0.0, step=0.5, iteration=1.0, gap=0.0, pair=0.0, lanes=2)
+    edges, steps = np.array([0, 1, 2, 3]), np.array([3, 5, 2])
+    s = stream_node(edges, np.zeros(3), steps, cost, workers=1, take_s=0.125, setup_s=0.5)
+    assert s.chunks.tolist() == [3] and s.episodes.tolist() == [3]
+    assert s.seconds == pytest.approx([0.5 + 4 * 0.125 + 3 * 0.25 + 3 * 2.0 + 2 * 2.0])
+    assert s.evaluating == pytest.approx(3 * 0.25 + 10.0)
+    alone = schedule_node(edges, np.zeros(3), np.array([cost.evaluate(steps[j:j + 1]) for j in range(3)]), 1)
+    assert alone.seconds == pytest.approx([3 * 0.25 + 10 * 1.5])
+
+
+def test_streaming_equal_items_on_many_ranks_stay_near_the_ideal():
+    """5010 episodes of 100 steps, 64 lanes a rank, no overheads: 16 ranks each within one lane-full of
+    episodes (100 iterations at full lanes' cost) of the ideal, and the work adds up to one rank's."""
+    cost = ChunkCost(call=0.0, item=0.0, step=1e-7, iteration=1e-6, gap=0.0, pair=0.0, lanes=64)
+    steps = np.full(5010, 100)
+    one = stream_node(guided_chunks(0, 5010, 1), np.zeros(len(guided_chunks(0, 5010, 1)) - 1), steps, cost, 1)
+    full = 100 * (1e-6 + 64 * 1e-7)
+    assert one.seconds[0] == pytest.approx(5010 * 100 * 1e-7 + 1e-6 * 100 * (5010 // 64 + 1))
+    edges = guided_chunks(0, 5010, 16)
+    s = stream_node(edges, np.zeros(len(edges) - 1), steps, cost, 16)
+    assert s.episodes.sum() == 5010
+    assert one.seconds[0] / 16 <= s.seconds.max() <= one.seconds[0] / 16 + full
 
 
 def test_equal_costs_give_ideal_time_plus_overheads():

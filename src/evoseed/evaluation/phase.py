@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 
 from evoseed.evaluation.schedule import ChunkTaker, PhaseChunks
-from evoseed.evaluation.wire import Report
+from evoseed.evaluation.wire import Gathered, Report, concatenated_ranges, decode_gathered
 
 
 @dataclass
@@ -48,13 +48,19 @@ FeedChunk = Callable[[int, int], float]
 
 def chunk_items(edges: np.ndarray, chunk_ids: np.ndarray) -> np.ndarray:
     """The items of the listed chunks, chunk after chunk in the order listed (chunk j holds items
-    edges[j] .. edges[j + 1] - 1): one vectorised expansion instead of a Python loop per chunk,
-    which every rank runs over every rank's report after each phase (docs/scaling.md)."""
+    edges[j] .. edges[j + 1] - 1)."""
     chunk_ids = np.asarray(chunk_ids, dtype=np.int64)
-    lo, hi = edges[chunk_ids], edges[chunk_ids + 1]
-    lengths = hi - lo
-    starts = np.cumsum(lengths) - lengths  # where each chunk's items begin in the output
-    return np.repeat(lo - starts, lengths) + np.arange(int(lengths.sum()), dtype=np.int64)
+    return concatenated_ranges(edges[chunk_ids], edges[chunk_ids + 1] - edges[chunk_ids])
+
+
+def gathered_items(chunks: PhaseChunks, gathered: Gathered) -> np.ndarray:
+    """The items of every rank's reported chunks, in the reports' order (each node's chunk ids index
+    that node's edges): what the gathered returns and statistics rows belong to."""
+    ids = gathered.chunks
+    if len(chunks.edges) > 1:
+        ids = ids + chunks.first_chunk[np.repeat(chunks.rank_node, gathered.chunk_counts)]
+    lo = chunks.all_lo[ids]
+    return concatenated_ranges(lo, chunks.all_hi[ids] - lo)
 
 
 def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChunk, stream, stop: bool = False,
@@ -78,19 +84,17 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
     t1 = time.perf_counter()
     message = Report(np.asarray(done, dtype=np.int64), returns, steps, t1 - t0, stop, stats).encode()
     sizes = comm.allgather_vectors(np.array([float(message.size)]), [1] * comm.size)
-    reports = Report.decode_all(comm.allgather_vectors(message, [int(s) for s in sizes]))
+    gathered = decode_gathered(comm.allgather_vectors(message, [int(s) for s in sizes]), sizes)
     t2 = time.perf_counter()
 
     placed = np.empty(chunks.items)
+    items = gathered_items(chunks, gathered)
+    placed[items] = gathered.returns
+    collecting = items[flags[items]]
     placed_stats = np.empty((int(flags.sum()), width))
-    for rank, report in enumerate(reports):
-        items = chunk_items(chunks.edges[chunks.node_of_rank[rank]], report.chunks)  # in the report's order
-        placed[items] = report.returns[:items.size]
-        collecting = items[flags[items]]
-        if collecting.size:
-            placed_stats[row_of[collecting]] = report.stats[:collecting.size * width].reshape(collecting.size, width)
-    rank_seconds = np.array([r.seconds for r in reports])
+    placed_stats[row_of[collecting]] = gathered.stats.reshape(collecting.size, width)
+    rank_seconds = gathered.seconds
     wait = float(rank_seconds.max() - rank_seconds[comm.rank])
     times = PhaseTimes(noise=building, evaluate=t1 - t0 - building, wait=wait, comm=max(t2 - t1 - wait, 0.0))
-    return PhaseResult(placed, sum(r.steps for r in reports), rank_seconds, any(r.stop for r in reports), times,
+    return PhaseResult(placed, int(gathered.steps.sum()), rank_seconds, bool(gathered.stop.any()), times,
                        placed_stats)

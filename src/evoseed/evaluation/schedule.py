@@ -60,6 +60,11 @@ class PhaseChunks:
         self.items = items
         self.edges = [guided_chunks(lo, hi, len(g), max_chunk) for (lo, hi), g in zip(node_ranges(items, groups), groups)]
         self.node_of_rank = {r: k for k, g in enumerate(groups) for r in g}
+        # every node's chunks in one list (node n's chunk j is chunk first_chunk[n] + j), for placing returns
+        self.first_chunk = np.cumsum([0] + [len(e) - 1 for e in self.edges]).astype(np.int64)
+        self.all_lo = np.concatenate([e[:-1] for e in self.edges])
+        self.all_hi = np.concatenate([e[1:] for e in self.edges])
+        self.rank_node = np.array([self.node_of_rank[r] for r in range(len(self.node_of_rank))], dtype=np.int64)
 
     def count(self, node: int) -> int:
         return len(self.edges[node]) - 1

@@ -34,20 +34,42 @@ class Report:
         return np.concatenate([[len(self.chunks), len(self.returns), self.stats.size], self.chunks, self.returns,
                                self.stats, [self.steps, self.seconds, float(self.stop)]]).astype(np.float64)
 
-    @staticmethod
-    def decode_all(gathered: np.ndarray) -> list[Report]:
-        """Every rank's report from the concatenated messages, in rank order."""
-        reports, offset = [], 0
-        while offset < gathered.size:
-            k, m, s = (int(v) for v in gathered[offset:offset + _HEAD])
-            body = offset + _HEAD
-            chunks = gathered[body:body + k].astype(np.int64)
-            returns = gathered[body + k:body + k + m]
-            stats = gathered[body + k + m:body + k + m + s]
-            steps, seconds, stop = gathered[body + k + m + s:body + k + m + s + _TAIL]
-            reports.append(Report(chunks, returns, int(steps), float(seconds), stop != 0.0, stats))
-            offset = body + k + m + s + _TAIL
-        return reports
+
+
+def concatenated_ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """starts[0] .. starts[0] + lengths[0] - 1, then starts[1] .. , ... as one int64 array: a
+    vectorised expansion instead of a Python loop over ranks or chunks."""
+    starts, lengths = np.asarray(starts, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
+    before = np.cumsum(lengths) - lengths  # where each range begins in the output
+    return np.repeat(starts - before, lengths) + np.arange(int(lengths.sum()), dtype=np.int64)
+
+
+@dataclass
+class Gathered:
+    """Every rank's report of a phase, decoded at once: arrays over the ranks and their chunks, rank
+    by rank (each rank's chunks in the order it ran them)."""
+
+    chunk_counts: np.ndarray  # (P,) chunks each rank ran
+    chunks: np.ndarray  # (sum of the counts,) int64 chunk ids
+    returns: np.ndarray  # the returns of those chunks' items, in the same order
+    stats: np.ndarray  # their collecting items' statistics rows, flattened, in the same order
+    steps: np.ndarray  # (P,) int64
+    seconds: np.ndarray  # (P,)
+    stop: np.ndarray  # (P,) bool
+
+
+def decode_gathered(gathered: np.ndarray, sizes) -> Gathered:
+    """The concatenated messages of every rank (rank r's is ``sizes[r]`` values long), decoded with a
+    fixed number of array operations whatever the rank count (docs/scaling.md: a loop over ranks cost
+    about 10 us a rank on every rank)."""
+    sizes = np.asarray(sizes, dtype=np.int64)
+    starts = np.cumsum(sizes) - sizes
+    k, m, s = (gathered[starts + i].astype(np.int64) for i in range(_HEAD))
+    body = starts + _HEAD
+    tail = body + k + m + s
+    return Gathered(k, gathered[concatenated_ranges(body, k)].astype(np.int64),
+                    gathered[concatenated_ranges(body + k, m)], gathered[concatenated_ranges(body + k + m, s)],
+                    gathered[tail].astype(np.int64), gathered[tail + 1].copy(), gathered[tail + 2] != 0.0)
 
 
 def values_sent_per_rank(chunks_per_phase: list[int], items_per_phase: list[int], size: int) -> float:

@@ -121,6 +121,26 @@ class _TimedTask:
         return out
 
 
+def stream_overheads(task, repeats: int = 3, calls: int = 2000) -> tuple[float, float]:
+    """CPU seconds of handing a chunk to the task's stream besides its episodes (a feed of no items)
+    and of making a phase's stream (the lanes' buffers), least of ``repeats`` means of ``calls``."""
+    none = np.zeros(0, dtype=np.int64)
+    params, states = np.zeros((1, task.nparams)), task.episode_conditions(0, 0, episodes=1)
+    stream = task.stream(1)
+    stream.feed(0, params, states, none, none)
+    feed, make = [], []
+    for _ in range(repeats):
+        c0 = time.process_time()
+        for _ in range(calls):
+            stream.feed(0, params, states, none, none)
+        feed.append((time.process_time() - c0) / calls)
+        c0 = time.process_time()
+        for _ in range(calls // 10):
+            task.stream(5010)
+        make.append((time.process_time() - c0) / (calls // 10))
+    return min(feed), min(make)
+
+
 def pairs_built(lo: int, hi: int, episodes: int, pairs: int) -> int:
     """Pairs whose two candidates a sample chunk of items [lo, hi) builds: every pair one of its
     items belongs to, whole (the rule of ``Evaluator.samples_and_centroid``: a pair cut by a chunk
@@ -272,6 +292,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
             out(f"generation {generation}: {int(sample_steps[-1].sum())} sample steps, "
                 f"{int(test_steps[-1].sum())} test steps, update {1e3 * updates[-1][1]:.2f} ms CPU")
 
+    feed_s, stream_s = stream_overheads(task, repeats)
     chunk_a = np.array(chunk_rows, dtype=np.float64)
     return {
         "meta": {"version": COSTS_VERSION, "config": str(config.path), "environment": config.adapt.environment,
@@ -279,6 +300,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                  "noise_mode": run.noise_mode, "lanes": lanes, "seed": seed, "run_dir": str(run_dir),
                  "generations": done, "layouts": [list(x) for x in layouts], "repeats": repeats,
                  "clock": "process_time", "load_average": list(os.getloadavg()),
+                 "feed_s": feed_s, "stream_s": stream_s,
                  "measured_at": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())},
         "sample_steps": np.array(sample_steps, dtype=np.int64),  # (G, (2B + 1) E) per-episode steps, item order
         "test_steps": np.array(test_steps, dtype=np.int64),  # (G, nttrials)

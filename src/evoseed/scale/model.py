@@ -4,9 +4,10 @@ Efficiency at P ranks is T(1) / (P T(P)), T the simulated time of a generation
 (:mod:`evoseed.scale.simulate`) averaged over the measured generations. The rank-seconds a
 generation loses, P T(P) - T(1), are split into named terms; the largest one is the limit:
 
-- ``small chunks run fewer lanes``: the episodes cost more in the small chunks P ranks take than in
-  one rank's large ones (the lane kernel, docs/lanes.md, runs a chunk's episodes side by side; a
-  chunk of one episode runs one lane);
+- ``lanes part-empty``: the episodes cost more at P ranks than on one rank's lanes, which run full
+  but for the phase's last episodes (the lane kernel, docs/lanes.md, runs up to 64 episodes side by
+  side; a rank's lanes run on from chunk to chunk and empty once, at the phase's end: the fewer
+  episodes a rank has, the more of them run in part-empty lanes);
 - ``candidate building``: the gaps before the chunks (more chunks: more pairs built twice, a
   one-episode chunk builds its whole pair) and each phase's set-up, which every rank does;
 - ``tail of the last chunks``: ranks waiting for the slowest of their phase;
@@ -52,7 +53,7 @@ def losses(result: GenerationResult, one: GenerationResult) -> dict[str, float]:
     busy_1 = sum(p.rank_seconds.sum() for p in one.phases)
     takes = busy_p - busy_1 - (eval_p - eval_1) - (build_p - build_1)  # the counter's takes
     return {
-        "small chunks run fewer lanes": eval_p - eval_1,
+        "lanes part-empty": eval_p - eval_1,
         "candidate building": build_p - build_1 + takes,
         "tail of the last chunks": idle_tail,
         "fewer episodes than ranks": idle_none,
@@ -95,13 +96,12 @@ def predict(costs: dict, ranks=RANKS, cores_per_node=(64, 32), clock: str = "cpu
             "network": Network().describe(), "rows": rows, "meta": costs["meta"]}
 
 
-#: changes to the code the model tries, each on top of the one before (fitted chunk costs throughout)
+#: the code as it was and as it is, then changes to it the model tries, each on top of the one before
 WHAT_IFS = (
-    ("fitted chunk costs, the code as it is", WhatIf(fitted_only=True)),
-    ("+ chunks of at least 64 episodes (the lanes)", WhatIf(min_chunk=64, fitted_only=True)),
-    ("+ returns placed per rank, not per chunk", WhatIf(min_chunk=64, fitted_only=True, per_chunk_placing=False)),
-    ("+ the update's noise sum divided (reduce)", WhatIf(min_chunk=64, fitted_only=True, per_chunk_placing=False,
-                                                         update_divides=True)),
+    ("each chunk alone, its lanes drained (before)", WhatIf(streaming=False, fitted_only=True)),
+    ("the code as it is (lanes run on across chunks)", WhatIf()),
+    ("+ chunks of at least 16 episodes", WhatIf(min_chunk=16)),
+    ("+ the test run with the next samples", WhatIf(min_chunk=16, fold_test=True)),
 )
 WHAT_IF_RANKS = (4, 16, 64, 256, 1024)
 
@@ -135,7 +135,7 @@ def print_table(result: dict, out=print) -> None:
         "place | limit")
     for r in result["rows"]:
         lost = r["lost_ms"]
-        cells = " ".join(f"{lost[k]:5.2f}" for k in ("small chunks run fewer lanes", "candidate building",
+        cells = " ".join(f"{lost[k]:5.2f}" for k in ("lanes part-empty", "candidate building",
                                                        "tail of the last chunks", "fewer episodes than ranks",
                                                        "update noise", "allgather", "placing returns"))
         nodes = f"{r['nodes']}x{r['cores_per_node']}"

@@ -14,6 +14,7 @@ costs file holds it (:mod:`evoseed.scale.costs`), else the fitted chunk cost of 
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -58,6 +59,61 @@ def schedule_node(edges: np.ndarray, gap_s: np.ndarray, eval_s: np.ndarray, work
     return NodeSchedule(seconds, chunks, episodes, float(np.sum(gap_s)), float(np.sum(eval_s)))
 
 
+class _StreamingRank:
+    """One rank's lanes under :class:`evoseed.rollouts.lanes.LaneStream`: the episodes in its lanes (steps
+    left) and the items fed but not yet in a lane; a lane-loop iteration costs ``iteration + step * busy``."""
+
+    def __init__(self, cost: ChunkCost):
+        self.cost, self.left, self.queue = cost, np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+
+    def _fill(self) -> None:
+        free = self.cost.lanes - self.left.size
+        if free > 0 and self.queue.size:
+            self.left, self.queue = np.concatenate([self.left, self.queue[:free]]), self.queue[free:]
+
+    def run(self, t: float, drain: bool) -> float:
+        """Step the lanes from time ``t`` until one is free with nothing queued (or, ``drain``, all are
+        done); returns the time then."""
+        self._fill()
+        while self.left.size and (drain or self.left.size == self.cost.lanes):
+            k = int(self.left.min())  # iterations until the next episode ends
+            t += k * (self.cost.iteration + self.cost.step * self.left.size)
+            self.left = self.left[self.left > k] - k
+            self._fill()
+        return t
+
+
+def stream_node(edges: np.ndarray, gap_s: np.ndarray, steps: np.ndarray, cost: ChunkCost, workers: int,
+                take_s: float = 0.0, setup_s: float = 0.0) -> NodeSchedule:
+    """The node's phase as the code runs it: a rank takes the next chunk (take, gap, ``cost.call`` to
+    feed it) whenever one of its lanes is free and nothing is queued (the earliest such rank first, the
+    lower on a tie), its lanes run on from chunk to chunk, and once the counter is past the last chunk
+    (one more take) it runs its lanes to the end. ``steps``: every item's episode length."""
+    ranks = [_StreamingRank(cost) for _ in range(workers)]
+    free = [(setup_s, r) for r in range(workers)]
+    heapq.heapify(free)
+    chunks = np.zeros(workers, dtype=np.int64)
+    episodes = np.zeros(workers, dtype=np.int64)
+    seconds = np.zeros(workers)
+    evaluating = 0.0
+    for j in range(len(edges) - 1):
+        t, r = heapq.heappop(free)
+        lo, hi = int(edges[j]), int(edges[j + 1])
+        chunks[r] += 1
+        episodes[r] += hi - lo
+        t += take_s + gap_s[j]
+        ranks[r].queue = np.concatenate([ranks[r].queue, np.asarray(steps[lo:hi], dtype=np.int64)])
+        started = t
+        t = ranks[r].run(t + cost.call, drain=False)
+        evaluating += t - started
+        heapq.heappush(free, (t, r))
+    for t, r in free:
+        done = ranks[r].run(t + take_s, drain=True)
+        evaluating += done - t - take_s
+        seconds[r] = done
+    return NodeSchedule(seconds, chunks, episodes, float(np.sum(gap_s)), evaluating)
+
+
 def phase_edges(meta: dict, ranks: int, cores_per_node: int, phase: int) -> list[np.ndarray]:
     """Per node, the chunk edges of a phase (0 samples + centroid, 1 generalisation test): the training's own
     (:func:`evoseed.evaluation.evaluator.phase_chunks` for the packed job's node groups)."""
@@ -88,6 +144,10 @@ class CostTable:
             self.measured[key] = (int(c["lo"][i]), int(c["hi"][i]), float(c[gap][i]), float(c[work][i]))
         self.fitted = (ChunkCost.from_array(costs["chunk_cost"]) if clock == "cpu"
                        else fit_chunk_cost(ch, int(self.meta["lanes"]), clock="wall"))
+        # streaming lanes: a chunk costs its feed's overhead, not a whole kernel call (files measured before
+        # LaneStream lack it: the call's fitted cost then, an upper bound); a phase makes one stream
+        self.streamed = dataclasses.replace(self.fitted, call=float(self.meta.get("feed_s", self.fitted.call)))
+        self.stream_s = float(self.meta.get("stream_s", 0.0))
         # set-up of a phase: a node's first gap less what building its chunk's pairs costs
         first = c["chunk"] == 0
         self.setup = {}
@@ -104,6 +164,8 @@ class CostTable:
             x = np.stack([np.ones(m.sum()), tc["chunks"][m], tc["ranks"][m]], axis=1)
             self.tail[phase] = (fit_nonnegative(x, tc["cpu_s" if clock == "cpu" else "wall_s"][m]) if m.sum() >= 3
                                 else np.zeros(3))
+        self.setup[FOLDED] = self.setup[0] + self.setup[1]
+        self.tail[FOLDED] = self.tail[0] + np.array([self.tail[1][0], 0.0, 0.0])  # one exchange, both set-ups
         u = costs["updates"]
         self.update_s = {int(g): float(s) for g, s in zip(u[:, 0], u[:, 1 if clock == "cpu" else 2])}
         self.choose_s = {int(g): float(s) for g, s in zip(u[:, 0], u[:, 4])}
@@ -111,7 +173,11 @@ class CostTable:
         self.generations = [int(g) for g in self.meta["generations"]]
 
     def steps(self, generation: int, phase: int) -> np.ndarray:
+        """Every item's episode steps: phase 0 samples + centroid, 1 the generalisation test, 2 both in one
+        phase (the what-if ``fold_test``)."""
         k = self.generations.index(generation)
+        if phase == FOLDED:
+            return np.concatenate([self.costs["sample_steps"][k], self.costs["test_steps"][k]])
         return self.costs["sample_steps" if phase == 0 else "test_steps"][k]
 
     def chunk_seconds(self, generation: int, ranks: int, per_node: int, node: int, phase: int,
@@ -138,6 +204,10 @@ class CostTable:
         return t0 + (per_chunk * chunks if per_chunk_placing else 0.0) + per_rank * ranks
 
 
+#: the phase code of the what-if ``fold_test``: the samples, the centroid and the test's episodes in one phase
+FOLDED = 2
+
+
 @dataclass(frozen=True)
 class WhatIf:
     """Changes to the real code the simulator can try (docs/scaling.md section 4); the default is the code as it is.
@@ -147,21 +217,28 @@ class WhatIf:
     ``fitted_only``: every chunk from the fitted chunk cost, none measured (for comparing variants alike);
     ``per_chunk_placing``: placing the returns costs per chunk of every rank (False: per rank only, as a
     vectorised placement would); ``update_divides``: each rank sums the noise of 1/P of the pairs and one
-    Allreduce of the parameters adds the sums (the reduce noise mode, issue 15 part 1).
+    Allreduce of the parameters adds the sums (the reduce noise mode; None: as the measured run's mode);
+    ``streaming``: the lanes run on from chunk to chunk (:func:`stream_node`, every chunk from the fitted
+    cost), False: each chunk runs on its own until its last episode ends (:func:`schedule_node`, the code
+    before LaneStream); ``fold_test``: the generalisation test's episodes run in the next generation's
+    sample phase, after its samples (one phase a generation; not in the code).
     """
 
     min_chunk: int = 1
     fitted_only: bool = False
     per_chunk_placing: bool = True
-    update_divides: bool = False
+    update_divides: bool | None = None
+    streaming: bool = True
+    fold_test: bool = False
 
 
 def _edges(meta: dict, ranks: int, cores_per_node: int, phase: int, min_chunk: int) -> list[np.ndarray]:
-    if min_chunk <= 1:
+    if min_chunk <= 1 and phase != FOLDED:
         return phase_edges(meta, ranks, cores_per_node, phase)
     groups = node_groups(ranks, cores_per_node)
-    items = (2 * meta["pairs"] + 1) * meta["ntrials"] if phase == 0 else meta["nttrials"]
-    cap = (chunk_genotypes(meta["nparams"]) - 4) * meta["ntrials"] if phase == 0 else None
+    samples = (2 * meta["pairs"] + 1) * meta["ntrials"]
+    items = {0: samples, 1: meta["nttrials"], FOLDED: samples + meta["nttrials"]}[phase]
+    cap = (chunk_genotypes(meta["nparams"]) - 4) * meta["ntrials"] if phase != 1 else None
     # at most ``min_chunk`` episodes, and no more than a node's share of its range: every rank gets work
     return [guided_chunks(lo, hi, len(g), cap, max(1, min(min_chunk, cap or min_chunk, (hi - lo) // len(g))))
             for (lo, hi), g in zip(node_ranges(items, groups), groups)]
@@ -194,8 +271,14 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
     secs, nchunks, neps, building, evaluating, measured = [], [], [], 0.0, 0.0, 0
     for node, group in enumerate(groups):
         edges = all_edges[node]
-        gap_s, eval_s, hits = table.chunk_seconds(generation, ranks, per_node, node, phase, edges, what.fitted_only)
-        s = schedule_node(edges, gap_s, eval_s, len(group), network.take_s if ranks > 1 else 0.0, table.setup[phase])
+        gap_s, eval_s, hits = table.chunk_seconds(generation, ranks, per_node, node, phase, edges,
+                                                  what.fitted_only or what.streaming)
+        take_s = network.take_s if ranks > 1 else 0.0
+        if what.streaming:
+            s = stream_node(edges, gap_s, table.steps(generation, phase), table.streamed, len(group), take_s,
+                            table.setup[phase] + table.stream_s)
+        else:
+            s = schedule_node(edges, gap_s, eval_s, len(group), take_s, table.setup[phase])
         secs.append(s.seconds)
         nchunks.append(s.chunks)
         neps.append(s.episodes)
@@ -238,11 +321,13 @@ CHECKPOINT_S = 1.8e-3
 def simulate_generation(table: CostTable, generation: int, ranks: int, network: Network,
                         what: WhatIf = WhatIf(), checksum_each: int = 10, checkpoint_s: float = CHECKPOINT_S,
                         checkpoint_each: int = 10) -> GenerationResult:
-    phases = [simulate_phase(table, generation, phase, ranks, network, what) for phase in (0, 1)]
+    phases = [simulate_phase(table, generation, phase, ranks, network, what)
+              for phase in ((FOLDED,) if what.fold_test else (0, 1))]
     checksum = network.allgatherv(ranks, 64.0) / checksum_each if ranks > 1 else 0.0
     checksum += checkpoint_s / checkpoint_each
     update = table.update_s[generation]
-    if what.update_divides and ranks > 1:  # the noise sum divides; the rest of tell (Adam, ranks) does not
+    divides = table.meta.get("noise_mode") == "reduce" if what.update_divides is None else what.update_divides
+    if divides and ranks > 1:  # the noise sum divides; the rest of tell (Adam, ranks) does not
         noise = table.noise_s[generation]
         update = update - noise + noise / ranks + network.allreduce(ranks, 8.0 * table.meta["nparams"])
     return GenerationResult(ranks, min(ranks, network.cores_per_node), phases, update,
