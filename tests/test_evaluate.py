@@ -78,6 +78,39 @@ def test_evaluator_equals_the_computation_by_hand(monkeypatch, same, candidate_b
     assert len(set(np.diff(evaluator.sample_chunks.edges[0]).tolist())) > 1  # really several chunk sizes
 
 
+def _by_evaluator_folded(task, evaluator, generations=3):
+    """As :func:`_by_evaluator`, each generation's test run with the next generation's samples in one phase
+    (the update first, as the training does)."""
+    es = OpenAIES(task.initial_params(3), pairs=5, noise_std=0.02, stepsize=0.01, seed=3)
+    out = []
+    s = evaluator.samples_and_centroid(es)
+    for _ in range(generations):
+        x = np.array(es.generalisation_candidate(s.fitness, s.centroid_fitness))
+        es.tell(s.fitness, centroid_fitness=s.centroid_fitness)
+        test, following = evaluator.test_and_next_samples(x, es)
+        out.append((s.fitness.copy(), s.centroid_fitness, s.steps, test.fitness, test.steps))
+        s = following
+    return out
+
+
+@pytest.mark.parametrize("same", [0, 1])
+@pytest.mark.parametrize("candidate_bytes", [None, 1])
+def test_test_run_with_the_next_samples_equals_the_computation_by_hand(monkeypatch, same, candidate_bytes):
+    """One phase of the next samples + this test: chunks that hold both cut between them, candidates
+    and the test genotype share the lanes; every fitness and step count as computed by hand."""
+    if candidate_bytes is not None:
+        monkeypatch.setattr(evaluator_module, "CANDIDATE_BYTES", candidate_bytes)
+    task = Task(parse_config(CONFIG.format(same=same), "f.ini"))
+    evaluator = Evaluator(task, 3, SerialCommunicator(), "reduce")
+    for got, want in zip(_by_evaluator_folded(task, evaluator), _by_hand(task, same)):
+        np.testing.assert_array_equal(got[0], want[0])
+        assert got[1:] == want[1:]
+    split = evaluator.sample_chunks.items
+    edges = evaluator.folded_chunks.edges[0]
+    assert any(lo < split < hi for lo, hi in zip(edges[:-1], edges[1:])) or split in edges
+    np.testing.assert_array_equal(np.sort(np.concatenate(evaluator._owned_pairs)), np.arange(5))  # each pair once
+
+
 @pytest.mark.parametrize("candidate_bytes", [None, 1])
 def test_reduce_mode_owns_every_pair_once(monkeypatch, candidate_bytes):
     """In reduce mode a pair's noise is summed where the first episode of its +eps ran: over the
@@ -102,6 +135,7 @@ def test_wire_format_round_trips_every_rank():
                Report(np.zeros(0, dtype=np.int64), np.zeros(0), 0, 0.0, True),
                Report(np.array([1]), np.array([np.nan]), 2**52, 1e-9, False)]
     reports[0].stats = np.arange(14.0)
+    reports[2].later_steps = 77
     messages = [r.encode() for r in reports]
     decoded = decode_gathered(np.concatenate(messages), [m.size for m in messages])
     np.testing.assert_array_equal(decoded.chunk_counts, [2, 0, 1])
@@ -109,6 +143,7 @@ def test_wire_format_round_trips_every_rank():
     np.testing.assert_array_equal(decoded.returns, [1.5, -2.0, 7.0, np.nan])
     np.testing.assert_array_equal(decoded.stats, np.arange(14.0))
     np.testing.assert_array_equal(decoded.steps, [1234, 0, 2**52])
+    np.testing.assert_array_equal(decoded.later_steps, [0, 0, 77])
     np.testing.assert_array_equal(decoded.seconds, [0.25, 0.0, 1e-9])
     np.testing.assert_array_equal(decoded.stop, [False, True, False])
 
@@ -119,7 +154,7 @@ def test_gathered_items_follow_each_ranks_node_edges():
     chunks = PhaseChunks(100, [[0, 1], [2]])
     taken = [[2, 0], [1, 3], [0, 2, 1]]  # chunk ids each rank ran, in its order
     gathered = Gathered(np.array([len(t) for t in taken]), np.concatenate(taken).astype(np.int64), np.zeros(0),
-                        np.zeros(0), np.zeros(3, np.int64), np.zeros(3), np.zeros(3, bool))
+                        np.zeros(0), np.zeros(3, np.int64), np.zeros(3, np.int64), np.zeros(3), np.zeros(3, bool))
     expected = []
     for rank, ids in enumerate(taken):
         edges = chunks.edges[chunks.node_of_rank[rank]]

@@ -72,6 +72,7 @@ class Run:
         self.total_timings: dict[str, float] = {}
         self.stop = stop or StopRequest()
         self.elapsed_before = 0.0  # seconds of earlier sessions of this run (resume)
+        self._next_samples = None  # the next generation's samples, run with this one's test
         # normalize = 1: the observation statistics, and the (mean, std) each best was evaluated with
         self.obs_stats = ObservationStatistics(task.ninputs) if task.network.normalize else None
         self.norms: dict[str, np.ndarray] = {}
@@ -124,40 +125,64 @@ class Run:
         if self.obs_stats is not None:  # this generation's normalisation, from the episodes of the ones before
             self.task.network.set_normalization(*self.obs_stats.mean_std())
         bests = (state.best_params, state.best_gen_params)
-        samples = self.evaluator.samples_and_centroid(es, stop=self.stop.pending)
+        samples, self._next_samples = self._next_samples, None  # run with the previous generation's test
+        if samples is None:
+            samples = self.evaluator.samples_and_centroid(es, stop=self.stop.pending)
+        stop = samples.stop_requested
         state.steps += samples.steps
         times, rank_seconds = samples.times, [samples.rank_seconds]
-        if self.evaluator.nttrials > 0:
-            x_gen = es.generalisation_candidate(samples.fitness, samples.centroid_fitness)
-            test = self.evaluator.generalisation(x_gen, state.generation + 1)
-            state.steps += test.steps
-            times, rank_seconds = times + test.times, rank_seconds + [test.rank_seconds]
+        tested = self.evaluator.nttrials > 0
+        if tested:  # chosen before the update moves the centroid
+            x_gen = np.array(es.generalisation_candidate(samples.fitness, samples.centroid_fitness), dtype=np.float64)
         t_update = time.perf_counter()
         noise_sum, noise_times = self.evaluator.noise_sum(es, es.pair_weights(samples.fitness))
         info = es.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, noise_sum=noise_sum)
-        if self.evaluator.nttrials > 0:
+        update_s = time.perf_counter() - t_update - noise_times.noise - noise_times.comm
+        if tested:
+            if self._next_generation_certain():
+                test, self._next_samples = self.evaluator.test_and_next_samples(x_gen, es, stop=self.stop.pending)
+                stop = stop or self._next_samples.stop_requested
+                if stop:
+                    self._next_samples = None  # the run stops after this generation: a resume runs them again
+            else:
+                test = self.evaluator.generalisation(x_gen, state.generation)
+            state.steps += test.steps
+            times, rank_seconds = times + test.times, rank_seconds + [test.rank_seconds]
             es.update_best_generalisation(test.fitness, x_gen)
         if self.obs_stats is not None:
             self._keep_normalisation(bests)
             self.obs_stats.add(samples.stats)
             if self.evaluator.nttrials > 0:
                 self.obs_stats.add(test.stats)
+        t_check = time.perf_counter()
         if state.generation % self.config.adapt.checksumeach == 0:
             check_same_state(self.comm, state.fingerprint(), state.generation)
         end = time.perf_counter()
+        update_s += end - t_check
         times = times + noise_times
         record = GenerationRecord(
             generation=state.generation, steps=state.steps, best_fitness=state.best_fitness,
             best_generalisation=state.best_gen_fitness, mean_sample_fitness=info["mean_fitness"],
             centroid_fitness=samples.centroid_fitness, best_sample_fitness=info["best_sample_fitness"],
             seconds=end - start, noise_s=times.noise, evaluate_s=times.evaluate, wait_s=times.wait,
-            comm_s=times.comm, update_s=end - t_update - noise_times.noise - noise_times.comm,
+            comm_s=times.comm, update_s=update_s,
             idle_share=_idle_share(*rank_seconds), nan_fitness=info["nan_count"],
-            generation_steps=state.steps - steps_before, tested=self.evaluator.nttrials > 0)
+            generation_steps=state.steps - steps_before, tested=tested)
         self.records.append(record)
         for k in ("noise", "evaluate", "wait", "comm", "update"):
             self.total_timings[k] = self.total_timings.get(k, 0.0) + getattr(record, f"{k}_s")
-        return record, samples.stop_requested
+        return record, stop
+
+    def _next_generation_certain(self) -> bool:
+        """Whether the generation after this one runs whatever its test costs (budget left beyond a test
+        of full-length episodes, under the generation cap; the same on every rank: a stop asked is agreed
+        through the phase), and its samples may run with
+        this generation's test: they do not depend on it without ``normalize``. Then the two run as one
+        phase (:meth:`Evaluator.test_and_next_samples`)."""
+        state = self.es.state
+        longest_test = self.evaluator.nttrials * self.task.max_steps
+        return (self.obs_stats is None and state.steps + longest_test < self.max_steps
+                and (self.max_generations is None or state.generation < self.max_generations))
 
     def _keep_normalisation(self, bests_before) -> None:
         """A best found this generation keeps the (mean, std) it was evaluated with (evorobotpy's files)."""

@@ -67,6 +67,13 @@ def phase_chunks(config, nparams: int, groups: list[list[int]], pairs: int | Non
             PhaseChunks(config.policy.nttrials, groups))
 
 
+def folded_chunks(config, nparams: int, groups: list[list[int]], pairs: int | None = None) -> PhaseChunks:
+    """The chunks of a phase of a generation's samples + centroid followed by the previous generation's
+    generalisation test (:meth:`Evaluator.test_and_next_samples`)."""
+    samples, _ = phase_chunks(config, nparams, groups, pairs)
+    return PhaseChunks(samples.items + config.policy.nttrials, groups, max_chunk=samples.max_chunk)
+
+
 def values_sent_per_generation(config, nparams: int, ranks: int) -> float:
     """Mean float64 values a rank sends in a generation's exchanges, ``ranks`` ranks on one node (the
     reduce mode's sum aside)."""
@@ -111,6 +118,7 @@ class Evaluator:
         self.taker = ChunkTaker(comm.work_counter(), len(groups[node]))
         self._genotype, self._episode = sample_items(self.pairs, self.ntrials)
         self.sample_chunks, self.test_chunks = phase_chunks(config, task.nparams, groups, self.pairs)
+        self.folded_chunks = folded_chunks(config, task.nparams, groups, self.pairs)
         self._buffer = np.empty((min(chunk_genotypes(task.nparams), 2 * self.pairs + 3), task.nparams))
         self.test_conditions = task.episode_conditions(seed, keys.GENERALISATION, episodes=self.nttrials)
         self._owned_pairs: list[np.ndarray] = []  # reduce mode: this generation's pairs summed here
@@ -147,6 +155,41 @@ class Evaluator:
             self.task.episode_conditions(self.seed, keys.EPISODES, generation, c // 2, c % 2, episodes=E)
             if c < 2 * B else centroid_conditions for c in range(first, last + 1)]), first
 
+    def _feed_samples(self, stream, es, generation: int, centroid_conditions: np.ndarray, lo: int, hi: int,
+                      first_item: int = 0) -> float:
+        """Build the candidates of sample items [lo, hi) and feed them to ``stream`` (as its items
+        first_item + lo ..); returns the seconds spent building."""
+        started = time.perf_counter()
+        E, B = self.ntrials, self.pairs
+        if self.noise_mode == "reduce":
+            self._owned_pairs.append(np.arange(-(-lo // (2 * E)), min(B, (hi - 1) // (2 * E) + 1)))
+        genotype, episode = self._genotype[lo:hi], self._episode[lo:hi]
+        first, last = int(genotype[0]), int(genotype[-1])
+        pairs = np.arange(first // 2, min(last, 2 * B - 1) // 2 + 1) if first < 2 * B else np.arange(0)
+        rows = 2 * len(pairs)
+        params = es.candidates(pairs, out=self._buffer[:rows]) if rows else self._buffer[:0]
+        if last == 2 * B:  # the centroid, after the candidates
+            params = self._buffer[:rows + 1]
+            params[rows] = es.state.centroid
+        item_row = np.where(genotype < 2 * B, genotype - 2 * (first // 2), rows)
+        table, offset = self._conditions(generation, first, last, centroid_conditions)
+        item_condition = episode if offset is None else (genotype - offset) * E + episode
+        built = time.perf_counter() - started
+        stream.feed(first_item + lo, params, table, item_row, item_condition, item_key=genotype)
+        return built
+
+    def _feed_test(self, stream, params: np.ndarray, lo: int, hi: int, first_item: int = 0) -> float:
+        """Feed the generalisation episodes [lo, hi) of ``params`` (1, n) to ``stream`` (its items
+        first_item + lo ..); the genotype's key is 2B + 1, after the candidates' and the centroid's."""
+        stream.feed(first_item + lo, params, self.test_conditions[lo:hi], np.zeros(hi - lo, np.int64),
+                    np.arange(hi - lo), item_key=np.full(hi - lo, 2 * self.pairs + 1, np.int64))
+        return 0.0
+
+    def _sample_results(self, phase, returns: np.ndarray, stats: np.ndarray) -> SampleResults:
+        returns_ce = returns.reshape(2 * self.pairs + 1, self.ntrials)
+        return SampleResults(returns_ce[:-1].mean(axis=1), float(returns_ce[-1].mean()), phase.steps, phase.times,
+                             phase.rank_seconds, phase.stop, stats)
+
     def samples_and_centroid(self, es, stop: bool = False) -> SampleResults:
         """Fitness of all 2B candidates and of the centroid of the generation about to run.
 
@@ -154,36 +197,14 @@ class Evaluator:
         learns of it in the same generation and they all stop together.
         """
         generation = es.state.generation + 1
-        E, B = self.ntrials, self.pairs
-        centroid_conditions = self.task.episode_conditions(self.seed, keys.EPISODES, generation, episodes=E)
+        centroid_conditions = self.task.episode_conditions(self.seed, keys.EPISODES, generation, episodes=self.ntrials)
         self._owned_pairs = []
         collect = self.collecting(generation, 0, self.sample_chunks.items)
-
-        def run_chunk(lo: int, hi: int):
-            started = time.perf_counter()
-            if self.noise_mode == "reduce":
-                self._owned_pairs.append(np.arange(-(-lo // (2 * E)), min(B, (hi - 1) // (2 * E) + 1)))
-            genotype, episode = self._genotype[lo:hi], self._episode[lo:hi]
-            first, last = int(genotype[0]), int(genotype[-1])
-            pairs = np.arange(first // 2, min(last, 2 * B - 1) // 2 + 1) if first < 2 * B else np.arange(0)
-            rows = 2 * len(pairs)
-            params = es.candidates(pairs, out=self._buffer[:rows]) if rows else self._buffer[:0]
-            if last == 2 * B:  # the centroid, after the candidates
-                params = self._buffer[:rows + 1]
-                params[rows] = es.state.centroid
-            item_row = np.where(genotype < 2 * B, genotype - 2 * (first // 2), rows)
-            table, offset = self._conditions(generation, first, last, centroid_conditions)
-            item_condition = episode if offset is None else (genotype - offset) * E + episode
-            built = time.perf_counter() - started
-            stream.feed(lo, params, table, item_row, item_condition, item_key=genotype)
-            return built
-
         stream = self.task.stream(self.sample_chunks.items, collect)
-        phase = run_phase(self.comm, self.sample_chunks, self.taker, run_chunk, stream, stop, collect,
-                          self.stats_width)
-        returns_ce = phase.returns.reshape(2 * B + 1, E)
-        return SampleResults(returns_ce[:-1].mean(axis=1), float(returns_ce[-1].mean()), phase.steps, phase.times,
-                             phase.rank_seconds, phase.stop, phase.stats)
+        phase = run_phase(self.comm, self.sample_chunks, self.taker,
+                          lambda lo, hi: self._feed_samples(stream, es, generation, centroid_conditions, lo, hi),
+                          stream, stop, collect, self.stats_width)
+        return self._sample_results(phase, phase.returns, phase.stats)
 
     # -- the generalisation test ------------------------------------------------------------------
 
@@ -191,17 +212,40 @@ class Evaluator:
         """Mean return of ``params_n`` over the generalisation episodes of ``generation``."""
         collect = self.collecting(generation, 1, self.nttrials)
         params = np.asarray(params_n, dtype=np.float64)[None, :]
-
-        one = np.zeros(self.nttrials, np.int64)
-
-        def run_chunk(lo: int, hi: int):
-            stream.feed(lo, params, self.test_conditions[lo:hi], one[:hi - lo], np.arange(hi - lo))
-            return 0.0
-
         stream = self.task.stream(self.nttrials, collect)
-        phase = run_phase(self.comm, self.test_chunks, self.taker, run_chunk, stream, collect=collect,
-                          width=self.stats_width)
+        phase = run_phase(self.comm, self.test_chunks, self.taker, lambda lo, hi: self._feed_test(stream, params, lo, hi),
+                          stream, collect=collect, width=self.stats_width)
         return TestResults(float(phase.returns.mean()), phase.steps, phase.times, phase.rank_seconds, phase.stats)
+
+    # -- both in one phase --------------------------------------------------------------------------
+
+    def test_and_next_samples(self, params_n: np.ndarray, es, stop: bool = False) -> tuple[TestResults, SampleResults]:
+        """The generalisation test of ``params_n`` (the generation just updated, ``es.state.generation``)
+        and the next generation's samples and centroid, in one phase: its items are the samples', then
+        the test's, in one stream, so the lanes run full across both and the ranks meet once. Only
+        without ``normalize`` (the next samples would need the test's statistics first). Every return
+        is the one the two phases give apart; the times are the whole phase's, in the test's results."""
+        assert not self.normalize
+        generation = es.state.generation + 1
+        centroid_conditions = self.task.episode_conditions(self.seed, keys.EPISODES, generation, episodes=self.ntrials)
+        self._owned_pairs = []
+        params = np.asarray(params_n, dtype=np.float64)[None, :]
+        split = self.sample_chunks.items
+        stream = self.task.stream(self.folded_chunks.items)
+
+        def feed(lo: int, hi: int) -> float:
+            built = self._feed_samples(stream, es, generation, centroid_conditions, lo, min(hi, split)) if lo < split else 0.0
+            if hi > split:
+                self._feed_test(stream, params, max(lo, split) - split, hi - split, first_item=split)
+            return built
+
+        phase = run_phase(self.comm, self.folded_chunks, self.taker, feed, stream, stop, split=split)
+        no_stats = np.zeros((0, self.stats_width))
+        test = TestResults(float(phase.returns[split:].mean()), phase.later_steps, phase.times, phase.rank_seconds,
+                           no_stats)
+        samples = self._sample_results(phase, phase.returns[:split], no_stats)
+        samples.times, samples.rank_seconds = PhaseTimes(), np.zeros_like(phase.rank_seconds)
+        return test, samples
 
     # -- the update's noise sum -------------------------------------------------------------------
 

@@ -39,6 +39,7 @@ class PhaseResult:
     stop: bool  # some rank was asked to stop
     times: PhaseTimes  # this rank's
     stats: np.ndarray  # (collecting items, width) observation statistics, in item order
+    later_steps: int = 0  # steps of the items from ``split`` on (all ranks)
 
 
 #: ``feed_chunk(lo, hi)`` hands items [lo, hi) to the phase's stream (building their candidates first) and
@@ -64,11 +65,11 @@ def gathered_items(chunks: PhaseChunks, gathered: Gathered) -> np.ndarray:
 
 
 def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChunk, stream, stop: bool = False,
-              collect: np.ndarray | None = None, width: int = 0) -> PhaseResult:
+              collect: np.ndarray | None = None, width: int = 0, split: int | None = None) -> PhaseResult:
     """Take chunks until the node's are gone, feeding each to ``stream`` (an
     :class:`evoseed.rollouts.ItemStream` of the phase's items), finish it, then exchange reports and
     place every return (and every statistics row of the items ``collect`` flags, rows ``width``
-    wide) in item order."""
+    wide) in item order. With ``split``, the steps of items ``split`` on are counted apart."""
     t0 = time.perf_counter()
     node = chunks.node_of_rank[comm.rank]
     done, building = [], 0.0
@@ -79,10 +80,12 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
     mine = chunk_items(chunks.edges[node], np.asarray(done, dtype=np.int64))  # this rank's items, chunk by chunk
     flags = np.zeros(chunks.items, dtype=np.bool_) if collect is None else collect
     row_of = np.cumsum(flags) - 1  # the row of a collecting item among all of the phase's, in item order
-    returns, steps = all_returns[mine], int(all_steps[mine].sum())
+    returns = all_returns[mine]
+    later = mine >= (chunks.items if split is None else split)
+    steps, later_steps = int(all_steps[mine[~later]].sum()), int(all_steps[mine[later]].sum())
     stats = all_stats[row_of[mine[flags[mine]]]].reshape(-1)
     t1 = time.perf_counter()
-    message = Report(np.asarray(done, dtype=np.int64), returns, steps, t1 - t0, stop, stats).encode()
+    message = Report(np.asarray(done, dtype=np.int64), returns, steps, t1 - t0, stop, stats, later_steps).encode()
     sizes = comm.allgather_vectors(np.array([float(message.size)]), [1] * comm.size)
     gathered = decode_gathered(comm.allgather_vectors(message, [int(s) for s in sizes]), sizes)
     t2 = time.perf_counter()
@@ -97,4 +100,4 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
     wait = float(rank_seconds.max() - rank_seconds[comm.rank])
     times = PhaseTimes(noise=building, evaluate=t1 - t0 - building, wait=wait, comm=max(t2 - t1 - wait, 0.0))
     return PhaseResult(placed, int(gathered.steps.sum()), rank_seconds, bool(gathered.stop.any()), times,
-                       placed_stats)
+                       placed_stats, int(gathered.later_steps.sum()))

@@ -57,7 +57,7 @@ class PhaseChunks:
     """The chunks of one phase: per node, the edges of its guided chunks; the same on every rank."""
 
     def __init__(self, items: int, groups: list[list[int]], max_chunk: int | None = None):
-        self.items = items
+        self.items, self.max_chunk = items, max_chunk
         self.edges = [guided_chunks(lo, hi, len(g), max_chunk) for (lo, hi), g in zip(node_ranges(items, groups), groups)]
         self.node_of_rank = {r: k for k, g in enumerate(groups) for r in g}
         # every node's chunks in one list (node n's chunk j is chunk first_chunk[n] + j), for placing returns

@@ -4,7 +4,8 @@ As float64 values, in this order::
 
     [number of chunks k, number of returns m, number of statistics values s, chunk ids (k),
      returns (m, chunk by chunk), observation statistics (s: the rows of the chunks' collecting
-     episodes, chunk by chunk; normalize = 1 only), steps, compute seconds, stop flag]
+     episodes, chunk by chunk; normalize = 1 only), steps, steps of the phase's second part (a
+     generalisation test run with the next generation's samples), compute seconds, stop flag]
 
 Steps are integers below 2**53, exact in a float64. Every rank gathers every rank's message
 (one 8-byte Allgather of the sizes, then one Allgatherv) and decodes them all alike.
@@ -16,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-_HEAD, _TAIL = 3, 3
+_HEAD, _TAIL = 3, 4
 
 
 @dataclass
@@ -25,14 +26,16 @@ class Report:
 
     chunks: np.ndarray  # (k,) int64 chunk ids, in the order run
     returns: np.ndarray  # (m,) float64, the items of those chunks in that order
-    steps: int  # environment steps taken
+    steps: int  # environment steps taken (in the phase's first part)
     seconds: float  # compute time of the phase (not the waiting)
     stop: bool  # this rank was asked to stop after this generation
     stats: np.ndarray = field(default_factory=lambda: np.zeros(0))  # flattened statistics rows
+    later_steps: int = 0  # environment steps taken in the phase's second part
 
     def encode(self) -> np.ndarray:
         return np.concatenate([[len(self.chunks), len(self.returns), self.stats.size], self.chunks, self.returns,
-                               self.stats, [self.steps, self.seconds, float(self.stop)]]).astype(np.float64)
+                               self.stats, [self.steps, self.later_steps, self.seconds, float(self.stop)]]
+                              ).astype(np.float64)
 
 
 
@@ -54,6 +57,7 @@ class Gathered:
     returns: np.ndarray  # the returns of those chunks' items, in the same order
     stats: np.ndarray  # their collecting items' statistics rows, flattened, in the same order
     steps: np.ndarray  # (P,) int64
+    later_steps: np.ndarray  # (P,) int64, of the phase's second part
     seconds: np.ndarray  # (P,)
     stop: np.ndarray  # (P,) bool
 
@@ -69,7 +73,8 @@ def decode_gathered(gathered: np.ndarray, sizes) -> Gathered:
     tail = body + k + m + s
     return Gathered(k, gathered[concatenated_ranges(body, k)].astype(np.int64),
                     gathered[concatenated_ranges(body + k, m)], gathered[concatenated_ranges(body + k + m, s)],
-                    gathered[tail].astype(np.int64), gathered[tail + 1].copy(), gathered[tail + 2] != 0.0)
+                    gathered[tail].astype(np.int64), gathered[tail + 1].astype(np.int64), gathered[tail + 2].copy(),
+                    gathered[tail + 3] != 0.0)
 
 
 def values_sent_per_rank(chunks_per_phase: list[int], items_per_phase: list[int], size: int) -> float:
