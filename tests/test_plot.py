@@ -176,3 +176,31 @@ def test_bundled_reference_is_the_task_at_hand(run_dir, tmp_path):
     result = plot_runs(folder, out_file=tmp_path / "h.png", reference_dir=published_dir("HopperBulletEnv-v0"),
                        out=lambda line: None)
     assert len(result["reference"]["seeds"]) == 10
+
+
+def test_several_folders_drawn_side_by_side_with_one_column_each(run_dir, tmp_path):
+    """``evoseed plot -d A B C --reference``: B and C are summarised and compared at the step marks
+    beside A, each value the mean (min..max) over that folder's seeds at the first row past the mark."""
+    folder, runs = run_dir
+    other = tmp_path / "other"
+    other.mkdir()
+    other_runs = {4: fake_stats(15, 4), 5: fake_stats(9, 5)}
+    for seed, rows in other_runs.items():
+        np.save(other / f"statS{seed}.npy", rows.reshape(-1))
+    lines = []
+    out_file = tmp_path / "three.png"
+    result = plot_runs(folder, out_file=out_file, reference_dir=REFERENCE_DIR, other_dirs=[other], out=lines.append)
+    assert out_file.is_file()
+    assert [s["label"] for s in result["others"]] == ["other"]
+    assert [s["seed"] for s in result["others"][0]["seeds"]] == [4, 5]
+    row = next(r for r in result["marks"] if r["steps"] == 1e6)
+    expected = [value_at_mark(rows, 1e6) for rows in other_runs.values()]
+    assert row["others"][0] == {"mean": pytest.approx(np.mean(expected)), "min": min(expected), "max": max(expected)}
+    assert row["reference"]["mean"] == pytest.approx(35.2, abs=0.1)  # evorobotpy's, as with one folder
+    header = next(line for line in lines if line.strip().startswith("steps"))
+    assert header.split() == ["steps", "myrun", "other", "evorobotpy"]
+    (other / "CartPole-v1.ini").write_text("[ADAPT]\nenvironment = CartPole-v1\n")
+    (folder / "ErDpole.ini").write_text("[ADAPT]\nenvironment = ErDpole\n")
+    with pytest.raises(EvoseedError) as excinfo:
+        plot_runs(folder, out_file=tmp_path / "bad.png", other_dirs=[other], out=lambda line: None)
+    assert "-d " in one_line_error(excinfo)

@@ -24,7 +24,7 @@ def synthetic_costs(pairs=5, ntrials=4, nttrials=6, steps=10, item_s=1e-3, gap=0
     meta = {"version": 1, "config": "synthetic", "environment": "ErDpole", "nparams": 541, "pairs": pairs,
             "ntrials": ntrials, "nttrials": nttrials, "noise_mode": "shared", "lanes": 1, "seed": 1,
             "run_dir": "-", "generations": [7], "layouts": [], "repeats": 1, "clock": "process_time",
-            "load_average": [0, 0, 0], "measured_at": "-"}
+            "load_average": [0, 0, 0], "measured_at": "-", "folds_test": False}
     items = (2 * pairs + 1) * ntrials
     return {"meta": meta, "sample_steps": np.full((1, items), steps, np.int64),
             "test_steps": np.full((1, nttrials), steps, np.int64),
@@ -104,6 +104,14 @@ def test_one_rank_is_the_sum_of_the_costs():
     items = (2 * 5 + 1) * 4 + 6
     assert sim.seconds == pytest.approx(items * 1e-3 + builds + tests * 1e-4 + 2e-3 + CHECKPOINT_S / 10)
     assert sim.idle_share == 0.0
+    # the test run with the next samples: one phase of all the items, its chunks cut across both
+    folded = simulate_generation(table, 7, 1, Network(), WhatIf(fold_test=True))
+    edges = phase_edges(meta, 1, 64, 2)[0]
+    assert edges[-1] == items
+    builds = sum(1e-4 + 5e-5 * pairs_built(int(a), int(b), meta["ntrials"], meta["pairs"])
+                 for a, b in zip(edges[:-1], edges[1:]))
+    assert len(folded.phases) == 1
+    assert folded.seconds == pytest.approx(items * 1e-3 + builds + 2e-3 + CHECKPOINT_S / 10)
 
 
 def test_equal_costs_on_p_ranks():

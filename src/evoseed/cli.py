@@ -66,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="replace the files of an earlier run of the same seed in the output folder")
 
     plot = commands.add_parser("plot", help="learning curves and a summary table from statS*.npy files")
-    plot.add_argument("-d", "--outdir", required=True, help="folder with statS<seed>.npy files")
+    plot.add_argument("-d", "--outdir", required=True, nargs="+",
+                      help="folder with statS<seed>.npy files; more folders of the same task are drawn beside it")
     plot.add_argument("--out", default=None, help="image file (default OUTDIR/curves.png; .png, .pdf, .svg)")
     plot.add_argument("--reference", nargs="?", const="evorobotpy", default=None,
                       help="overlay another folder of stat files; alone: evorobotpy's bundled results")
@@ -166,8 +167,9 @@ def main(argv: list[str] | None = None) -> int:
 
             reference = args.reference
             if reference == "evorobotpy":  # the bundled runs of the task at hand
-                reference = str(published_dir(run_environment(Path(args.outdir))))
-            result = plot_runs(args.outdir, out_file=args.out, reference_dir=reference, log_x=args.log_x)
+                reference = str(published_dir(run_environment(Path(args.outdir[0]))))
+            result = plot_runs(args.outdir[0], out_file=args.out, reference_dir=reference, log_x=args.log_x,
+                               other_dirs=args.outdir[1:])
             if args.json:
                 print(json.dumps(result, default=str))
         elif args.command == "render":

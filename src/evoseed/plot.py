@@ -162,20 +162,24 @@ def _mark_values(runs: dict[int, np.ndarray], mark: float) -> dict | None:
 
 
 def _comparison(ours: dict[int, np.ndarray], reference: dict[int, np.ndarray] | None,
-                ours_summary: dict, reference_summary: dict | None) -> list[dict]:
-    summaries = [ours_summary] + ([reference_summary] if reference_summary else [])
+                ours_summary: dict, reference_summary: dict | None, others=()) -> list[dict]:
+    """Best generalisation at the step marks, per folder: ``others`` (summary, runs) pairs are more
+    folders drawn beside ours (``evoseed plot -d A B C``), each a value in the row's ``others``."""
+    summaries = [ours_summary] + [summary for summary, _ in others] + ([reference_summary] if reference_summary else [])
     lo = min(s["first_steps"] for s in summaries)
     hi = max(s["common_end_steps"] for s in summaries)
     marks = step_marks(lo, hi)
     end = ours_summary["common_end_steps"]
-    if reference is not None and end not in marks:  # also compare where our shortest seed stops
+    if (reference is not None or others) and end not in marks:  # also compare where our shortest seed stops
         marks = sorted(marks + [end])
     rows = []
     for mark in marks:
         row = {"steps": mark, "ours": _mark_values(ours, mark),
                "reference": _mark_values(reference, mark) if reference is not None else None,
                "ours_end": mark == end}
-        if row["ours"] is not None or row["reference"] is not None:
+        if others:
+            row["others"] = [_mark_values(runs, mark) for _, runs in others]
+        if row["ours"] is not None or row["reference"] is not None or any(row.get("others", [])):
             rows.append(row)
     return rows
 
@@ -203,18 +207,16 @@ def _summary_lines(summary: dict) -> list[str]:
     return lines
 
 
-def _comparison_lines(rows: list[dict], ours_label: str, reference_label: str | None) -> list[str]:
+def _comparison_lines(rows: list[dict], ours_label: str, reference_label: str | None, other_labels=()) -> list[str]:
     def cell(v):
         return f"{v['mean']:8.1f} ({v['min']:6.1f}..{v['max']:6.1f})" if v else f"{'-':>8} {'':17}"
 
-    header = f"  {'steps':>8}  {ours_label[:26]:>26}"
-    if reference_label is not None:
-        header += f"  {reference_label[:26]:>26}"
+    labels = [ours_label] + list(other_labels) + ([reference_label] if reference_label is not None else [])
+    header = f"  {'steps':>8}" + "".join(f"  {label[:26]:>26}" for label in labels)
     lines = ["mean best generalisation (min..max over seeds), first generation with steps >= the mark:", header]
     for row in rows:
-        line = f"  {_format_steps(row['steps']):>8}  {cell(row['ours']):>26}"
-        if reference_label is not None:
-            line += f"  {cell(row['reference']):>26}"
+        values = [row["ours"]] + list(row.get("others", [])) + ([row["reference"]] if reference_label is not None else [])
+        line = f"  {_format_steps(row['steps']):>8}" + "".join(f"  {cell(v):>26}" for v in values)
         if row.get("ours_end"):
             line += "  (end of the shortest seed)"
         lines.append(line)
@@ -304,12 +306,12 @@ def run_environment(folder: Path) -> str | None:
         return None
 
 
-def _check_same_task(outdir: Path, reference_dir: Path, out) -> None:
+def _check_same_task(outdir: Path, reference_dir: Path, out, option: str = "--reference") -> None:
     """A reference of another task would be overlaid without meaning: refused in one line."""
     ours, theirs = run_environment(outdir), run_environment(reference_dir)
     if ours is not None and theirs is not None and ours != theirs:
-        raise EvoseedError(f"--reference {reference_dir}: runs of {theirs}, but {outdir} holds runs of {ours}; "
-                           f"give a reference folder of the same task")
+        raise EvoseedError(f"{option} {reference_dir}: runs of {theirs}, but {outdir} holds runs of {ours}; "
+                           f"give a folder of runs of the same task")
     if ours is None or theirs is None:
         unknown = outdir if ours is None else reference_dir
         out(f"note: the task of {unknown} is unknown (no config there): overlaid without checking it matches")
@@ -317,40 +319,51 @@ def _check_same_task(outdir: Path, reference_dir: Path, out) -> None:
 
 def plot_runs(outdir: str | os.PathLike, out_file: str | os.PathLike | None = None,
               reference_dir: str | os.PathLike | None = None, show_summary: bool = True,
-              log_x: bool | None = None, out=print) -> dict:
+              log_x: bool | None = None, out=print, other_dirs=()) -> dict:
     """Draw the learning curves of the runs in ``outdir`` and print their summary.
 
     Three panels against environment steps: best generalisation so far, centroid fitness and
     mean sample fitness, each the mean over seeds with a shaded min..max band (on the step range
-    all seeds cover, see the module docstring). ``reference_dir`` overlays another folder of
+    all seeds cover, see the module docstring). ``other_dirs`` are more folders of the same task
+    drawn beside it (a comparison of strategies: ``evoseed plot -d A B C``), each in its own colour;
+    ``reference_dir`` overlays another folder of
     stat files in another colour, labelled with the folder name. ``log_x`` None picks a log step
     axis when the curves span more than three decades or the two folders' lengths differ by more
     than 10x (evorobotpy's runs reach 1e10 steps, a quick run 1e7..1e8). ``out_file`` defaults to
     ``<outdir>/curves.png`` (.png, .pdf, .svg) and is written atomically.
 
-    Returns {"out_file", "log_x", "ours", "reference", "marks"}: ``ours``/``reference`` hold the
+    Returns {"out_file", "log_x", "ours", "reference", "marks"} (and "others", a summary per folder of
+    ``other_dirs``): ``ours``/``reference`` hold the
     folder's ``dir``, ``label``, per-seed rows (``seed``, ``generations``, ``steps``, final
     ``best_generalisation``, ``best_fitness``, last ``centroid_fitness``) and their ``mean``;
-    ``marks`` lists {"steps", "ours", "reference"} with {"mean", "min", "max"} best
-    generalisation at each step mark (None where a folder's seeds do not all reach it).
+    ``marks`` lists {"steps", "ours", "reference"} (and "others", in ``other_dirs``' order) with
+    {"mean", "min", "max"} best generalisation at each step mark (None where a folder's seeds do not
+    all reach it).
     """
     outdir = Path(outdir)
     ours = load_run(outdir)
     out_file = Path(out_file) if out_file is not None else outdir / "curves.png"
     _check_out_file(out_file)
+    others = []
+    for other in other_dirs:
+        runs = load_run(other)
+        _check_same_task(outdir, Path(other), out, option="-d")
+        others.append((_run_summary(Path(other), runs), runs))
     reference = load_run(reference_dir) if reference_dir is not None else None
     if reference is not None:
         _check_same_task(outdir, Path(reference_dir), out)
 
     ours_summary = _run_summary(outdir, ours)
     reference_summary = _run_summary(Path(reference_dir), reference) if reference is not None else None
-    summaries = [ours_summary] + ([reference_summary] if reference_summary else [])
+    summaries = [ours_summary] + [summary for summary, _ in others] + ([reference_summary] if reference_summary else [])
     if log_x is None:
         log_x = _choose_log_x(summaries)
-    marks = _comparison(ours, reference, ours_summary, reference_summary)
+    marks = _comparison(ours, reference, ours_summary, reference_summary, others)
 
     curves = [(ours_summary, ours, "C0", 3)]
-    title = f"{outdir}"
+    title = f"{outdir}" + "".join(f", {summary['label']}" for summary, _ in others)
+    for k, (summary, runs) in enumerate(others):
+        curves.append((summary, runs, f"C{k + 2}", 2.5 - 0.01 * k))
     if reference is not None:
         curves.append((reference_summary, reference, "C1", 2))
         title += f" vs {reference_summary['label']} ({reference_dir})"
@@ -358,13 +371,19 @@ def plot_runs(outdir: str | os.PathLike, out_file: str | os.PathLike | None = No
 
     if show_summary:
         lines = _summary_lines(ours_summary)
+        for summary, _ in others:
+            lines += _summary_lines(summary)
         if reference_summary:
             lines += _summary_lines(reference_summary)
         if marks:
             lines += _comparison_lines(marks, ours_summary["label"],
-                                       reference_summary["label"] if reference_summary else None)
+                                       reference_summary["label"] if reference_summary else None,
+                                       [summary["label"] for summary, _ in others])
         for line in lines:
             out(line)
     out(f"wrote {out_file}")
-    return {"out_file": str(out_file), "log_x": bool(log_x), "ours": ours_summary,
-            "reference": reference_summary, "marks": marks}
+    result = {"out_file": str(out_file), "log_x": bool(log_x), "ours": ours_summary,
+              "reference": reference_summary, "marks": marks}
+    if others:
+        result["others"] = [summary for summary, _ in others]
+    return result

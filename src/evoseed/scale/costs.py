@@ -301,6 +301,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                  "generations": done, "layouts": [list(x) for x in layouts], "repeats": repeats,
                  "clock": "process_time", "load_average": list(os.getloadavg()),
                  "feed_s": feed_s, "stream_s": stream_s,
+                 "folds_test": not config.policy.normalize and config.policy.nttrials > 0,
                  "measured_at": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())},
         "sample_steps": np.array(sample_steps, dtype=np.int64),  # (G, (2B + 1) E) per-episode steps, item order
         "test_steps": np.array(test_steps, dtype=np.int64),  # (G, nttrials)

@@ -96,12 +96,12 @@ def predict(costs: dict, ranks=RANKS, cores_per_node=(64, 32), clock: str = "cpu
             "network": Network().describe(), "rows": rows, "meta": costs["meta"]}
 
 
-#: the code as it was and as it is, then changes to it the model tries, each on top of the one before
+#: the code as it was and as it is, then a change to it the model tries
 WHAT_IFS = (
-    ("each chunk alone, its lanes drained (before)", WhatIf(streaming=False, fitted_only=True)),
-    ("the code as it is (lanes run on across chunks)", WhatIf()),
-    ("+ chunks of at least 16 episodes", WhatIf(min_chunk=16)),
-    ("+ the test run with the next samples", WhatIf(min_chunk=16, fold_test=True)),
+    ("each chunk alone, lanes drained, test apart", WhatIf(streaming=False, fitted_only=True, fold_test=False)),
+    ("lanes run on across chunks, test apart", WhatIf(fold_test=False)),
+    ("+ test with the next samples: the code as it is", WhatIf(fold_test=True)),
+    ("+ chunks of at least 16 episodes", WhatIf(fold_test=True, min_chunk=16)),
 )
 WHAT_IF_RANKS = (4, 16, 64, 256, 1024)
 

@@ -21,7 +21,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from evoseed.evaluation.evaluator import chunk_genotypes, phase_chunks
+from evoseed.evaluation.evaluator import chunk_genotypes, folded_chunks, phase_chunks
 from evoseed.evaluation.schedule import guided_chunks, node_ranges
 from evoseed.evaluation.wire import values_sent_per_rank
 from evoseed.scale.costs import CHUNK_COLUMNS, TAIL_COLUMNS, ChunkCost, fit_nonnegative, node_groups, pairs_built
@@ -115,9 +115,19 @@ def stream_node(edges: np.ndarray, gap_s: np.ndarray, steps: np.ndarray, cost: C
 
 
 def phase_edges(meta: dict, ranks: int, cores_per_node: int, phase: int) -> list[np.ndarray]:
-    """Per node, the chunk edges of a phase (0 samples + centroid, 1 generalisation test): the training's own
-    (:func:`evoseed.evaluation.evaluator.phase_chunks` for the packed job's node groups)."""
-    return phase_chunks(_config(meta), meta["nparams"], node_groups(ranks, cores_per_node))[phase].edges
+    """Per node, the chunk edges of a phase (0 samples + centroid, 1 generalisation test, 2 both): the
+    training's own (:func:`evoseed.evaluation.evaluator.phase_chunks`, ``folded_chunks``, for the packed
+    job's node groups)."""
+    groups = node_groups(ranks, cores_per_node)
+    if phase == FOLDED:
+        return folded_chunks(_config(meta), meta["nparams"], groups).edges
+    return phase_chunks(_config(meta), meta["nparams"], groups)[phase].edges
+
+
+def folds_test(meta: dict) -> bool:
+    """Whether the measured config's training runs each test with the next samples (no ``normalize``;
+    files measured before the key was recorded: ErDpole's, which has none)."""
+    return bool(meta.get("folds_test", True)) and int(meta["nttrials"]) > 0
 
 
 def _config(meta: dict):
@@ -195,7 +205,7 @@ class CostTable:
                 evals[j] = hit[3]
                 measured += 1
             else:
-                gaps[j] = self.fitted.build(pairs_built(lo, hi, E, B) if phase == 0 else 0)
+                gaps[j] = self.fitted.build(pairs_built(lo, hi, E, B) if phase != 1 else 0)
                 evals[j] = self.fitted.evaluate(steps[lo:hi])
         return np.maximum(gaps, 0.0), evals, measured
 
@@ -221,7 +231,8 @@ class WhatIf:
     ``streaming``: the lanes run on from chunk to chunk (:func:`stream_node`, every chunk from the fitted
     cost), False: each chunk runs on its own until its last episode ends (:func:`schedule_node`, the code
     before LaneStream); ``fold_test``: the generalisation test's episodes run in the next generation's
-    sample phase, after its samples (one phase a generation; not in the code).
+    sample phase, after its samples (one phase a generation, as the training does without ``normalize``;
+    None: as the measured config, :func:`folds_test`).
     """
 
     min_chunk: int = 1
@@ -229,11 +240,11 @@ class WhatIf:
     per_chunk_placing: bool = True
     update_divides: bool | None = None
     streaming: bool = True
-    fold_test: bool = False
+    fold_test: bool | None = None
 
 
 def _edges(meta: dict, ranks: int, cores_per_node: int, phase: int, min_chunk: int) -> list[np.ndarray]:
-    if min_chunk <= 1 and phase != FOLDED:
+    if min_chunk <= 1:
         return phase_edges(meta, ranks, cores_per_node, phase)
     groups = node_groups(ranks, cores_per_node)
     samples = (2 * meta["pairs"] + 1) * meta["ntrials"]
@@ -321,8 +332,8 @@ CHECKPOINT_S = 1.8e-3
 def simulate_generation(table: CostTable, generation: int, ranks: int, network: Network,
                         what: WhatIf = WhatIf(), checksum_each: int = 10, checkpoint_s: float = CHECKPOINT_S,
                         checkpoint_each: int = 10) -> GenerationResult:
-    phases = [simulate_phase(table, generation, phase, ranks, network, what)
-              for phase in ((FOLDED,) if what.fold_test else (0, 1))]
+    fold = folds_test(table.meta) if what.fold_test is None else what.fold_test
+    phases = [simulate_phase(table, generation, phase, ranks, network, what) for phase in ((FOLDED,) if fold else (0, 1))]
     checksum = network.allgatherv(ranks, 64.0) / checksum_each if ranks > 1 else 0.0
     checksum += checkpoint_s / checkpoint_each
     update = table.update_s[generation]
