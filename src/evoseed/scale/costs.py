@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from evoseed.errors import EvoseedError
+from evoseed.es import philox
 from evoseed.evaluation.schedule import ChunkTaker
 from evoseed.evaluation.wire import Report
 from evoseed.parallel.base import LocalCounter
@@ -119,6 +120,22 @@ class _TimedTask:
         out = self._task.items(*args, **kwargs)
         self.calls.append((c0, time.process_time(), w0, time.perf_counter(), np.array(out[1], dtype=np.int64)))
         return out
+
+
+def _least_cpu(step, es, repeats: int) -> tuple[float, float]:
+    """(CPU, wall) seconds of ``step(copy of es)``, each the least of ``repeats`` attempts (one more first,
+    untimed: a first call loads compiled code)."""
+    import copy
+
+    step(copy.deepcopy(es))
+    cpu, wall = [], []
+    for _ in range(repeats):
+        e = copy.deepcopy(es)
+        c0, w0 = time.process_time(), time.perf_counter()
+        step(e)
+        cpu.append(time.process_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    return min(cpu), min(wall)
 
 
 def stream_overheads(task, repeats: int = 3, calls: int = 2000) -> tuple[float, float]:
@@ -274,19 +291,27 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                             tail_best[key] = row
         chunk_rows += list(best.values())
         tails += list(tail_best.values())
-        # the update, as the generation loop runs it (shared mode: tell regenerates every pair's noise)
+        # the update, as the generation loop runs it (tell, then the best generalisation), and its noise sum
+        # (the reduce mode's share that divides over the ranks): each the least of ``repeats`` attempts on
+        # copies of the state, then once for real
         w_b = es.pair_weights(samples.fitness)
-        c0 = time.process_time()
-        for _ in range(repeats):
-            es.noise.weighted_sum(generation, np.arange(B), w_b)
-        noise_cpu = (time.process_time() - c0) / repeats
-        c0, w0 = time.process_time(), time.perf_counter()
-        es.generalisation_candidate(samples.fitness, samples.centroid_fitness)
-        choose = time.process_time() - c0
-        c0, w0 = time.process_time(), time.perf_counter()
-        es.tell(samples.fitness, centroid_fitness=samples.centroid_fitness)
-        es.update_best_generalisation(test.fitness, x_gen)
-        updates.append((generation, time.process_time() - c0, time.perf_counter() - w0, noise_cpu, choose))
+        noise_sum = es.noise.quantized_sum if run.noise_mode == "reduce" else es.noise.weighted_sum
+        noise_cpu = _least_cpu(lambda e: noise_sum(generation, np.arange(B), w_b), es, repeats)[0]
+        choose = _least_cpu(lambda e: e.generalisation_candidate(samples.fitness, samples.centroid_fitness), es,
+                            repeats)[0]
+
+        def update(e):
+            """As the generation loop: in the reduce mode the exact sum of every pair here (this process
+            owns them all), handed to tell; in the shared mode tell regenerates them itself."""
+            summed = None
+            if run.noise_mode == "reduce":
+                summed = noise_sum(generation, np.arange(B), w_b).astype(np.float64) / float(2**philox.QUANTUM_BITS)
+            e.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, noise_sum=summed)
+            e.update_best_generalisation(test.fitness, x_gen)
+
+        update_cpu, update_wall = _least_cpu(update, es, repeats)
+        update(es)
+        updates.append((generation, update_cpu, update_wall, noise_cpu, choose))
         done.append(generation)
         if out is not None:
             out(f"generation {generation}: {int(sample_steps[-1].sum())} sample steps, "
