@@ -42,6 +42,8 @@ from evoseed.evaluation.wire import Report
 from evoseed.parallel.base import LocalCounter
 
 COSTS_VERSION = 1
+#: the phase code of a generation's one phase (samples, then the test), as in :mod:`evoseed.scale.simulate`
+FOLDED = 2
 
 
 def lane_iterations(steps: np.ndarray, lanes: int) -> int:
@@ -98,22 +100,29 @@ def fit_nonnegative(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return coef
 
 
-class _TimedTask:
-    """The task, with every ``items`` call timed (both clocks) and its per-episode steps kept."""
+class ChunkAtATime:
+    """A task whose phases run chunk by chunk through this object's ``items`` (the lanes drained at every
+    chunk's end, as before the streaming lanes), so that a subclass can time each chunk: what the chunk
+    costs of the scaling model are made of; everything else is the task's."""
 
     def __init__(self, task):
         self._task = task
-        self.calls: list[tuple] = []  # (cpu start, cpu end, wall start, wall end, steps (M,))
 
     def __getattr__(self, name):
         return getattr(self._task, name)
 
     def stream(self, items: int, item_collect=None):
-        """Chunk by chunk through the timed ``items`` (the lanes drained at every chunk's end, as before
-        streaming: what the chunk costs of the scaling model are made of)."""
         from evoseed.rollouts import ItemStream
 
         return ItemStream(self._task.rollout, items, item_collect, run_items=self.items)
+
+
+class _TimedTask(ChunkAtATime):
+    """The task, with every ``items`` call timed (both clocks) and its per-episode steps kept."""
+
+    def __init__(self, task):
+        super().__init__(task)
+        self.calls: list[tuple] = []  # (cpu start, cpu end, wall start, wall end, steps (M,))
 
     def items(self, *args, **kwargs):
         c0, w0 = time.process_time(), time.perf_counter()
@@ -244,6 +253,14 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     warm.generalisation(es.state.centroid, es.state.generation + 1)
     es.noise.weighted_sum(es.state.generation + 1, np.arange(B), es.pair_weights(warm_samples.fitness))
 
+    folds = not config.policy.normalize and config.policy.nttrials > 0
+
+    def phases(evaluator):
+        """The phases timed in each layout: samples + centroid, the test, and (as the training runs them
+        without ``normalize``) both in one phase."""
+        both = ((FOLDED, evaluator.folded_chunks),) if folds else ()
+        return ((0, evaluator.sample_chunks), (1, evaluator.test_chunks)) + both
+
     chunk_rows, tails, sample_steps, test_steps, updates, done = [], [], [], [], [], []
     for _ in range(generations):
         generation = es.state.generation + 1
@@ -265,17 +282,21 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                 for node in range(len(groups)):
                     evaluator = Evaluator(timed_task, seed, NodeStandIn(groups, node), run.noise_mode)
                     evaluator.taker = ChunkTaker(LocalCounter(), 1)  # one taker: every chunk of the node, in order
-                    for phase, chunks in ((0, evaluator.sample_chunks), (1, evaluator.test_chunks)):
+                    for phase, chunks in phases(evaluator):
                         timed_task.calls.clear()
                         begin = (time.process_time(), time.perf_counter())
                         if phase == 0:
                             evaluator.samples_and_centroid(es)
-                        else:
+                        elif phase == 1:
                             evaluator.generalisation(x_gen, generation)
+                        else:  # the training's one phase: (these) samples, then the test
+                            evaluator.test_and_next_samples(x_gen, es)
                         end = (time.process_time(), time.perf_counter())
                         edges = chunks.edges[node]
                         prev_c, prev_w = begin
-                        for j, (c0, c1, w0, w1, steps) in enumerate(timed_task.calls):
+                        # the folded phase's chunks are the other two's items again, cut otherwise (a chunk across
+                        # the boundary is two calls): only its after-chunks part is kept
+                        for j, (c0, c1, w0, w1, steps) in enumerate(timed_task.calls if phase != FOLDED else []):
                             lo, hi = int(edges[j]), int(edges[j + 1])
                             built = pairs_built(lo, hi, E, B) if phase == 0 else 0
                             row = [generation, ranks, per_node, node, phase, j, lo, hi, int(steps.sum()),
@@ -285,7 +306,9 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                                 best[key] = row
                             prev_c, prev_w = c1, w1
                         key = (ranks, per_node, node, phase)
-                        row = [generation, ranks, per_node, node, phase, len(timed_task.calls), end[0] - prev_c,
+                        if phase == FOLDED and timed_task.calls:
+                            prev_c, prev_w = timed_task.calls[-1][1], timed_task.calls[-1][3]
+                        row = [generation, ranks, per_node, node, phase, chunks.count(node), end[0] - prev_c,
                                end[1] - prev_w]
                         if key not in tail_best or row[6] < tail_best[key][6]:
                             tail_best[key] = row
@@ -326,7 +349,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                  "generations": done, "layouts": [list(x) for x in layouts], "repeats": repeats,
                  "clock": "process_time", "load_average": list(os.getloadavg()),
                  "feed_s": feed_s, "stream_s": stream_s,
-                 "folds_test": not config.policy.normalize and config.policy.nttrials > 0,
+                 "folds_test": folds,
                  "measured_at": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())},
         "sample_steps": np.array(sample_steps, dtype=np.int64),  # (G, (2B + 1) E) per-episode steps, item order
         "test_steps": np.array(test_steps, dtype=np.int64),  # (G, nttrials)

@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from evoseed.evaluation.schedule import ChunkTaker
+from evoseed.scale.costs import ChunkAtATime
 from evoseed.scale.simulate import schedule_node
 
 
@@ -35,19 +36,10 @@ class _RecordingCounter:
         self.counter.close()
 
 
-class _TimedItems:
+class _TimedItems(ChunkAtATime):
     def __init__(self, task):
-        self._task, self.calls, self.mark = task, [], None
-
-    def __getattr__(self, name):
-        return getattr(self._task, name)
-
-    def stream(self, items: int, item_collect=None):
-        """Chunk by chunk through the timed ``items`` (the lanes drained at every chunk's end, as before
-        streaming: what the chunk costs of the scaling model are made of)."""
-        from evoseed.rollouts import ItemStream
-
-        return ItemStream(self._task.rollout, items, item_collect, run_items=self.items)
+        super().__init__(task)
+        self.calls, self.mark = [], None
 
     def items(self, *args, **kwargs):
         w0 = time.perf_counter()

@@ -24,7 +24,7 @@ import numpy as np
 from evoseed.evaluation.evaluator import chunk_genotypes, folded_chunks, phase_chunks
 from evoseed.evaluation.schedule import guided_chunks, node_ranges
 from evoseed.evaluation.wire import values_sent_per_rank
-from evoseed.scale.costs import CHUNK_COLUMNS, TAIL_COLUMNS, ChunkCost, fit_nonnegative, node_groups, pairs_built
+from evoseed.scale.costs import CHUNK_COLUMNS, FOLDED, TAIL_COLUMNS, ChunkCost, fit_nonnegative, node_groups, pairs_built
 from evoseed.scale.network import Network
 
 
@@ -39,15 +39,19 @@ class NodeSchedule:
     evaluating: float  # seconds of episodes over the node's ranks
 
 
+def _ranks_at_start(workers: int, setup_s: float):
+    """(heap of (time free, rank), chunks taken, episodes taken) of a node's ranks starting at ``setup_s``."""
+    free = [(setup_s, r) for r in range(workers)]
+    heapq.heapify(free)
+    return free, np.zeros(workers, dtype=np.int64), np.zeros(workers, dtype=np.int64)
+
+
 def schedule_node(edges: np.ndarray, gap_s: np.ndarray, eval_s: np.ndarray, workers: int, take_s: float = 0.0,
                   setup_s: float = 0.0) -> NodeSchedule:
     """List-schedule the chunks ``edges`` (in order) on ``workers`` ranks that start at ``setup_s``:
     the earliest free rank (the lower one on a tie) takes the next chunk, paying ``take_s`` + its gap +
     its episodes; each rank pays one more take at the end (the counter past the last chunk)."""
-    free = [(setup_s, r) for r in range(workers)]
-    heapq.heapify(free)
-    chunks = np.zeros(workers, dtype=np.int64)
-    episodes = np.zeros(workers, dtype=np.int64)
+    free, chunks, episodes = _ranks_at_start(workers, setup_s)
     for j in range(len(edges) - 1):
         t, r = heapq.heappop(free)
         chunks[r] += 1
@@ -90,10 +94,7 @@ def stream_node(edges: np.ndarray, gap_s: np.ndarray, steps: np.ndarray, cost: C
     lower on a tie), its lanes run on from chunk to chunk, and once the counter is past the last chunk
     (one more take) it runs its lanes to the end. ``steps``: every item's episode length."""
     ranks = [_StreamingRank(cost) for _ in range(workers)]
-    free = [(setup_s, r) for r in range(workers)]
-    heapq.heapify(free)
-    chunks = np.zeros(workers, dtype=np.int64)
-    episodes = np.zeros(workers, dtype=np.int64)
+    free, chunks, episodes = _ranks_at_start(workers, setup_s)
     seconds = np.zeros(workers)
     evaluating = 0.0
     for j in range(len(edges) - 1):
@@ -169,13 +170,14 @@ class CostTable:
         t = costs["tails"]
         tc = {name: t[:, i] for i, name in enumerate(TAIL_COLUMNS)}
         self.tail = {}
-        for phase in (0, 1):
+        for phase in (0, 1, FOLDED):
             m = tc["phase"] == phase
             x = np.stack([np.ones(m.sum()), tc["chunks"][m], tc["ranks"][m]], axis=1)
             self.tail[phase] = (fit_nonnegative(x, tc["cpu_s" if clock == "cpu" else "wall_s"][m]) if m.sum() >= 3
                                 else np.zeros(3))
         self.setup[FOLDED] = self.setup[0] + self.setup[1]
-        self.tail[FOLDED] = self.tail[0] + np.array([self.tail[1][0], 0.0, 0.0])  # one exchange, both set-ups
+        if not (tc["phase"] == FOLDED).sum() >= 3:  # files measured before the one phase: both phases' fixed tails
+            self.tail[FOLDED] = self.tail[0] + np.array([self.tail[1][0], 0.0, 0.0])
         u = costs["updates"]
         self.update_s = {int(g): float(s) for g, s in zip(u[:, 0], u[:, 1 if clock == "cpu" else 2])}
         self.choose_s = {int(g): float(s) for g, s in zip(u[:, 0], u[:, 4])}
@@ -213,9 +215,6 @@ class CostTable:
         t0, per_chunk, per_rank = self.tail[phase]
         return t0 + (per_chunk * chunks if per_chunk_placing else 0.0) + per_rank * ranks
 
-
-#: the phase code of the what-if ``fold_test``: the samples, the centroid and the test's episodes in one phase
-FOLDED = 2
 
 
 @dataclass(frozen=True)
