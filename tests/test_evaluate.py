@@ -107,7 +107,7 @@ def test_test_run_with_the_next_samples_equals_the_computation_by_hand(monkeypat
         assert got[1:] == want[1:]
     split = evaluator.sample_chunks.items
     edges = evaluator.folded_chunks.edges[0]
-    assert any(lo < split < hi for lo, hi in zip(edges[:-1], edges[1:])) or split in edges
+    assert any(lo < split < hi for lo, hi in zip(edges[:-1], edges[1:]))  # a chunk holds samples and test
     np.testing.assert_array_equal(np.sort(np.concatenate(evaluator._owned_pairs)), np.arange(5))  # each pair once
 
 

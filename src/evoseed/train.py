@@ -152,7 +152,7 @@ class Run:
         if self.obs_stats is not None:
             self._keep_normalisation(bests)
             self.obs_stats.add(samples.stats)
-            if self.evaluator.nttrials > 0:
+            if tested:
                 self.obs_stats.add(test.stats)
         t_check = time.perf_counter()
         if state.generation % self.config.adapt.checksumeach == 0:

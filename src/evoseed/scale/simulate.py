@@ -193,9 +193,11 @@ class CostTable:
         return self.costs["sample_steps" if phase == 0 else "test_steps"][k]
 
     def chunk_seconds(self, generation: int, ranks: int, per_node: int, node: int, phase: int,
-                      edges: np.ndarray, fitted_only: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+                      edges: np.ndarray, fitted_only: bool = False,
+                      gaps_only: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
         """(gap seconds, episode seconds) of each chunk of a node, and how many were measured ones
-        (none with ``fitted_only``: every chunk from the fitted chunk cost)."""
+        (none with ``fitted_only``: every chunk from the fitted chunk cost; ``gaps_only``: the episode
+        seconds left 0, for the streaming schedule, which costs the episodes lane by lane)."""
         steps = self.steps(generation, phase)
         B, E = self.meta["pairs"], self.meta["ntrials"]
         gaps, evals, measured = np.zeros(len(edges) - 1), np.zeros(len(edges) - 1), 0
@@ -208,12 +210,12 @@ class CostTable:
                 measured += 1
             else:
                 gaps[j] = self.fitted.build(pairs_built(lo, hi, E, B) if phase != 1 else 0)
-                evals[j] = self.fitted.evaluate(steps[lo:hi])
+                evals[j] = 0.0 if gaps_only else self.fitted.evaluate(steps[lo:hi])
         return np.maximum(gaps, 0.0), evals, measured
 
-    def tail_seconds(self, phase: int, chunks: int, ranks: int, per_chunk_placing: bool = True) -> float:
+    def tail_seconds(self, phase: int, chunks: int, ranks: int) -> float:
         t0, per_chunk, per_rank = self.tail[phase]
-        return t0 + (per_chunk * chunks if per_chunk_placing else 0.0) + per_rank * ranks
+        return t0 + per_chunk * chunks + per_rank * ranks
 
 
 
@@ -224,8 +226,7 @@ class WhatIf:
     ``min_chunk``: guided chunks of at least this many episodes (``guided_chunks``' own ``min_chunk``), or
     a node's range over its ranks if that is less;
     ``fitted_only``: every chunk from the fitted chunk cost, none measured (for comparing variants alike);
-    ``per_chunk_placing``: placing the returns costs per chunk of every rank (False: per rank only, as a
-    vectorised placement would); ``update_divides``: each rank sums the noise of 1/P of the pairs and one
+    ``update_divides``: each rank sums the noise of 1/P of the pairs and one
     Allreduce of the parameters adds the sums (the reduce noise mode; None: as the measured run's mode);
     ``streaming``: the lanes run on from chunk to chunk (:func:`stream_node`, every chunk from the fitted
     cost), False: each chunk runs on its own until its last episode ends (:func:`schedule_node`, the code
@@ -236,7 +237,6 @@ class WhatIf:
 
     min_chunk: int = 1
     fitted_only: bool = False
-    per_chunk_placing: bool = True
     update_divides: bool | None = None
     streaming: bool = True
     fold_test: bool | None = None
@@ -282,7 +282,7 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
     for node, group in enumerate(groups):
         edges = all_edges[node]
         gap_s, eval_s, hits = table.chunk_seconds(generation, ranks, per_node, node, phase, edges,
-                                                  what.fitted_only or what.streaming)
+                                                  what.fitted_only or what.streaming, gaps_only=what.streaming)
         take_s = network.take_s if ranks > 1 else 0.0
         if what.streaming:
             s = stream_node(edges, gap_s, table.steps(generation, phase), table.streamed, len(group), take_s,
@@ -299,7 +299,7 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
     values = values_sent_per_rank([total_chunks], [items], ranks)
     gather = network.allgatherv(ranks, 8.0) + network.allgatherv(ranks, 8.0 * values) if ranks > 1 else 0.0
     return PhaseResult(np.concatenate(secs), np.concatenate(nchunks), np.concatenate(neps), building, evaluating,
-                       table.setup[phase], gather, table.tail_seconds(phase, total_chunks, ranks, what.per_chunk_placing),
+                       table.setup[phase], gather, table.tail_seconds(phase, total_chunks, ranks),
                        measured / max(1, total_chunks))
 
 
