@@ -12,12 +12,12 @@ from hypothesis import strategies as st
 
 import evoseed.es.openai_es as openai_es_module
 from evoseed.es import ESState, OpenAIES
-from evoseed.es.adam import adam_step
+from evoseed.es.adam import adam_step, adam_step_compiled
 from evoseed.es.noise import PerturbationSource, perturbation
 from evoseed.keys import EPISODES, GENERALISATION, NOISE, keyed_rng
 from evoseed.es.openai_es import INITIAL_BEST
 from evoseed.es.reference import reference_generation
-from evoseed.es.shaping import centered_ranks, pair_weights
+from evoseed.es.shaping import centered_ranks, pair_weights, ranked_pair_weights
 
 
 def sphere_fitness(x_n: np.ndarray) -> float:
@@ -198,6 +198,35 @@ def test_candidates_are_rows_of_ask():
         es.candidates([5])
     es.tell(np.arange(10.0))
     assert not np.array_equal(es.ask(), x_kn)  # a new generation, new noise
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.sampled_from([-2.0, -1.0, 0.0, 0.5, 1.0, 3.0, np.nan, np.inf, -np.inf]), min_size=1, max_size=30)
+       .map(lambda v: v + v[:1] if len(v) % 2 else v))
+def test_compiled_pair_weights_equal_the_readable_ranks(values):
+    """The fast path's one compiled call gives the readable functions' doubles (ties, NaN and
+    infinities ranked worst), the count of non-finite values, the top of the stable sort and the
+    first best value's index."""
+    fitness = np.array(values, dtype=float)
+    ranked = np.where(np.isfinite(fitness), fitness, -np.inf)
+    u = centered_ranks(ranked)
+    w, u_fast, top, first_best, bad = ranked_pair_weights(fitness)
+    assert w.tobytes() == pair_weights(u).tobytes() and u_fast.tobytes() == u.tobytes()
+    assert top == int(np.argsort(ranked, kind="stable")[-1]) and first_best == int(np.argmax(ranked))
+    assert bad == int((~np.isfinite(fitness)).sum())
+
+
+def test_compiled_adam_step_equals_the_readable_one():
+    rng = np.random.default_rng(5)
+    m, v = np.zeros(541), np.zeros(541)
+    for t in range(1, 60):
+        d = rng.normal(size=541) * 10.0 ** rng.integers(-6, 3, 541)
+        expected = adam_step(m, v, t, d, 0.01)
+        got = adam_step_compiled(m, v, t, d, 0.01)
+        assert all(a.tobytes() == b.tobytes() for a, b in zip(expected, got))
+        _, m, v = expected
+    with pytest.raises(ValueError):
+        adam_step_compiled(m, v, 0, d, 0.01)
 
 
 # -- Adam ------------------------------------------------------------------------------------

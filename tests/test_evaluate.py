@@ -9,9 +9,8 @@ from evoseed import keys
 from evoseed.config import parse_config
 from evoseed.es import OpenAIES
 from evoseed.evaluation import Evaluator
-from evoseed.evaluation.phase import gathered_items
 from evoseed.evaluation.schedule import PhaseChunks
-from evoseed.evaluation.wire import Gathered, Report, decode_gathered
+from evoseed.evaluation.wire import Report, place_reports
 from evoseed.parallel import SerialCommunicator
 from evoseed.task import Task
 
@@ -130,35 +129,33 @@ def test_reduce_mode_owns_every_pair_once(monkeypatch, candidate_bytes):
     assert Evaluator(task, 3, SerialCommunicator(), "shared").noise_sum(es, w_b)[0] is None
 
 
-def test_wire_format_round_trips_every_rank():
-    reports = [Report(np.array([3, 0]), np.array([1.5, -2.0, 7.0]), 1234, 0.25, False),
-               Report(np.zeros(0, dtype=np.int64), np.zeros(0), 0, 0.0, True),
-               Report(np.array([1]), np.array([np.nan]), 2**52, 1e-9, False)]
-    reports[0].stats = np.arange(14.0)
-    reports[2].later_steps = 77
-    messages = [r.encode() for r in reports]
-    decoded = decode_gathered(np.concatenate(messages), [m.size for m in messages])
-    np.testing.assert_array_equal(decoded.chunk_counts, [2, 0, 1])
-    np.testing.assert_array_equal(decoded.chunks, [3, 0, 1])
-    np.testing.assert_array_equal(decoded.returns, [1.5, -2.0, 7.0, np.nan])
-    np.testing.assert_array_equal(decoded.stats, np.arange(14.0))
-    np.testing.assert_array_equal(decoded.steps, [1234, 0, 2**52])
-    np.testing.assert_array_equal(decoded.later_steps, [0, 0, 77])
-    np.testing.assert_array_equal(decoded.seconds, [0.25, 0.0, 1e-9])
-    np.testing.assert_array_equal(decoded.stop, [False, True, False])
-
-
-def test_gathered_items_follow_each_ranks_node_edges():
-    """Two nodes (ranks 0, 1 and rank 2): every rank's chunk ids index its own node's edges; the items
-    come back rank by rank, chunk by chunk, as a loop over the reports lists them."""
+def test_every_ranks_report_is_placed_where_its_items_belong():
+    """Two nodes (ranks 0, 1 and rank 2), each rank's chunk ids indexing its own node's edges: what
+    the ranks encode, decoded and placed in one pass, is what a loop over the reports puts where: each
+    return at its item, each collecting item's statistics row at its row, and every rank's steps
+    (2**52 exact), later steps, seconds and stop flag."""
+    rng = np.random.default_rng(7)
     chunks = PhaseChunks(100, [[0, 1], [2]])
-    taken = [[2, 0], [1, 3], [0, 2, 1]]  # chunk ids each rank ran, in its order
-    gathered = Gathered(np.array([len(t) for t in taken]), np.concatenate(taken).astype(np.int64), np.zeros(0),
-                        np.zeros(0), np.zeros(3, np.int64), np.zeros(3, np.int64), np.zeros(3), np.zeros(3, bool))
-    expected = []
+    flags, row_of, count = chunks.collecting(rng.random(100) < 0.2)
+    taken = [[2, 0], [], [0, 2, 1]]  # chunk ids each rank ran, in its order (rank 1 none)
+    expected, expected_stats = np.full(100, -1.0), np.full((count, 3), -1.0)
+    messages = []
     for rank, ids in enumerate(taken):
         edges = chunks.edges[chunks.node_of_rank[rank]]
-        for j in ids:
-            expected.extend(range(edges[j], edges[j + 1]))
-    np.testing.assert_array_equal(gathered_items(chunks, gathered), expected)
-    assert chunks.edges[1][0] > 0  # the second node's range does not start at item 0
+        items = [i for j in ids for i in range(edges[j], edges[j + 1])]
+        returns = rng.normal(size=len(items))
+        returns[:1] = np.nan
+        rows = rng.normal(size=(sum(flags[i] for i in items), 3))
+        expected[items] = returns
+        expected_stats[[row_of[i] for i in items if flags[i]]] = rows
+        messages.append(Report(np.array(ids, dtype=np.int64), returns, [1234, 0, 2**52][rank], 0.25 * rank, rank == 1,
+                               rows.reshape(-1), 77 * rank).encode())
+    placed, placed_stats, per_rank = np.full(100, -1.0), np.full((count, 3), -1.0), np.zeros((3, 4))
+    totals = place_reports(np.concatenate(messages), np.array([m.size for m in messages]), chunks.all_lo,
+                           chunks.all_hi, chunks.rank_base, flags, row_of, placed, placed_stats, per_rank)
+    assert totals == (1234 + 2**52, 77 + 154, True)
+    covered = [i for rank, ids in enumerate(taken) for j in ids
+               for i in range(chunks.edges[chunks.node_of_rank[rank]][j], chunks.edges[chunks.node_of_rank[rank]][j + 1])]
+    assert len(covered) == len(set(covered)) > 30 and chunks.edges[1][0] > 0  # the second node's range is not at 0
+    assert placed.tobytes() == expected.tobytes() and placed_stats.tobytes() == expected_stats.tobytes()
+    np.testing.assert_array_equal(per_rank, [[1234, 0, 0.0, 0], [0, 77, 0.25, 1], [2**52, 154, 0.5, 0]])

@@ -122,20 +122,29 @@ def test_items_fed_chunk_by_chunk_keep_the_lanes_running_and_give_the_same_items
     assert len(set(scalar[1])) > 10
     kernel = DoublePoleLanes(net, max_steps=500, lanes=lanes)
     stream = kernel.stream(260, collect)
-    lo, busy_between_feeds = 0, []
-    while lo < 260:
-        hi = min(260, lo + int(rng.integers(1, 41)))
-        rows = np.unique(genotype[lo:hi])  # the chunk's own buffer: its genotypes only, in another order
-        buffer = params_kn[rows[::-1]].copy()
-        row_in_buffer = len(rows) - 1 - np.searchsorted(rows, genotype[lo:hi])
-        stream.feed(lo, buffer, states, row_in_buffer, state[lo:hi], item_key=genotype[lo:hi])
-        buffer[:] = np.nan  # the lanes hold their own copies of the weights
-        busy_between_feeds.append(int(stream.lane_ints[4][0]))
-        lo = hi
-    # episodes ran on across feeds (with one lane, a feed returns only once its lane is free: none)
-    assert max(busy_between_feeds) == (0 if lanes == 1 else lanes - 1)
-    ours = stream.finish()
-    for a, b in zip(ours, scalar):
+
+    def feed_all(params_kn):
+        lo, busy_between_feeds = 0, []
+        while lo < 260:
+            hi = min(260, lo + int(rng.integers(1, 41)))
+            rows = np.unique(genotype[lo:hi])  # the chunk's own buffer: its genotypes only, in another order
+            buffer = params_kn[rows[::-1]].copy()
+            row_in_buffer = len(rows) - 1 - np.searchsorted(rows, genotype[lo:hi])
+            stream.feed(lo, buffer, states, row_in_buffer, state[lo:hi], item_key=genotype[lo:hi])
+            buffer[:] = np.nan  # the lanes hold their own copies of the weights
+            busy_between_feeds.append(int(stream.lane_ints[4][0]))
+            lo = hi
+        # episodes ran on across feeds (with one lane, a feed returns only once its lane is free: none)
+        assert max(busy_between_feeds) == (0 if lanes == 1 else lanes - 1)
+        return stream.finish()
+
+    for a, b in zip(feed_all(params_kn), scalar):
+        np.testing.assert_array_equal(a, b)
+    # the stream restarted for another phase: the same genotype keys now name other weights, nothing collects
+    stream.restart()
+    other = params_kn[::-1] * 0.9
+    again = DoublePoleRollout(net, max_steps=500).items(other, states, genotype, state)
+    for a, b in zip(feed_all(other), again):
         np.testing.assert_array_equal(a, b)
 
 

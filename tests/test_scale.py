@@ -134,9 +134,11 @@ def test_chunk_edges_are_the_schedules():
     meta = synthetic_costs(pairs=250, ntrials=10, nttrials=500)["meta"]
     for ranks, per_node in ((1, 64), (48, 64), (256, 64), (1024, 32)):
         groups = [list(range(lo, min(ranks, lo + per_node))) for lo in range(0, ranks, per_node)]
-        for phase, items, cap in ((0, 5010, (max(6, 128 * 2**20 // (8 * 541)) - 4) * 10), (1, 500, None)):
+        cap = (max(6, 128 * 2**20 // (8 * 541)) - 4) * 10
+        for phase, items, cap, align in ((0, 5010, cap, 20), (1, 500, None, 1), (2, 5510, cap, 20)):
             got = phase_edges(meta, ranks, per_node, phase)
-            want = [guided_chunks(lo, hi, len(g), cap) for (lo, hi), g in zip(node_ranges(items, groups), groups)]
+            want = [guided_chunks(lo, hi, len(g), cap, align=align)
+                    for (lo, hi), g in zip(node_ranges(items, groups), groups)]
             assert [e.tolist() for e in got] == [w.tolist() for w in want]
 
 

@@ -234,3 +234,22 @@ def test_auto_noise_mode_is_reduce_and_a_resumed_run_keeps_its_checkpoints_mode(
           resume=True)
     for name in ("statS2.npy", "centroidS2.npy", "bestgS2.npy"):
         assert filecmp.cmp(tmp_path / "whole" / name, tmp_path / "part" / name, shallow=False), name
+
+
+def test_the_log_array_holds_every_record_as_its_row():
+    """The checkpoint's log grows row by row (past its first capacity) and starts again from a
+    checkpoint's rows: always the records' own rows, in order, as ``GenerationRecord.from_log_row`` reads them."""
+    from dataclasses import fields, replace
+
+    from evoseed.record import GenerationRecord, LogArray
+
+    first = GenerationRecord(*(f.type == "bool" or (1 if f.type == "int" else 0.5) for f in fields(GenerationRecord)))
+    records = [replace(first, generation=g, steps=1000 * g, seconds=g / 7, tested=g % 3 == 0) for g in range(1, 200)]
+    log = LogArray()
+    for r in records[:150]:
+        log.append(r)
+    resumed = LogArray(log.rows.copy())
+    for r in records[150:]:
+        resumed.append(r)
+    np.testing.assert_array_equal(resumed.rows, [r.log_row() for r in records])
+    assert [GenerationRecord.from_log_row(row) for row in resumed.rows] == records

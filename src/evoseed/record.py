@@ -8,7 +8,7 @@ generation, docs/openai_es.md section 11), :data:`LOG_FIELDS` evoseed's per-gene
 
 from __future__ import annotations
 
-from dataclasses import astuple, dataclass, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -23,11 +23,11 @@ class GenerationRecord:
     centroid_fitness: float
     best_sample_fitness: float
     seconds: float  # the generation's wall time on rank 0
-    noise_s: float  # building candidates (and, in reduce mode, the noise sum)
+    noise_s: float  # building candidates
     evaluate_s: float
     wait_s: float  # waiting for the slowest rank
     comm_s: float  # moving data
-    update_s: float
+    update_s: float  # the update on this rank: tell, with its noise sum (reduce mode: this rank's pairs)
     idle_share: float  # rank-seconds spent waiting, over the rank-seconds of the work phases
     nan_fitness: int  # candidates with a NaN or infinite fitness
     generation_steps: int  # steps of this generation
@@ -37,7 +37,7 @@ class GenerationRecord:
         return [float(getattr(self, name)) for name in STAT_FIELDS]
 
     def log_row(self) -> list[float]:
-        return [float(v) for v in astuple(self)]
+        return [float(getattr(self, name)) for name in LOG_FIELDS]
 
     @classmethod
     def from_log_row(cls, row) -> GenerationRecord:
@@ -80,6 +80,30 @@ LOG_FIELDS = tuple(f.name for f in fields(GenerationRecord))
 #: the columns of ``S<seed>.csv`` (the log less its last two, bookkeeping, fields)
 _CSV_COLUMNS = LOG_FIELDS.index("nan_fitness") + 1
 CSV_HEADER = ",".join(LOG_FIELDS[:_CSV_COLUMNS])
+
+
+class LogArray:
+    """The per-generation log (rows of :data:`LOG_FIELDS`) as one float64 array that grows by
+    doubling: a record is one row written when it is made, so a checkpoint writes the array as it is
+    (converting every record at each checkpoint cost 58 ms at generation 3,920, every 10
+    generations, while the other ranks waited)."""
+
+    def __init__(self, rows: np.ndarray | None = None):
+        rows = np.zeros((0, len(LOG_FIELDS))) if rows is None else np.asarray(rows, dtype=np.float64)
+        self._rows = np.empty((max(64, 2 * len(rows)), len(LOG_FIELDS)))
+        self._rows[:len(rows)] = rows
+        self._count = len(rows)
+
+    def append(self, record: GenerationRecord) -> None:
+        if self._count == len(self._rows):
+            self._rows = np.concatenate([self._rows, np.empty_like(self._rows)])
+        self._rows[self._count] = record.log_row()
+        self._count += 1
+
+    @property
+    def rows(self) -> np.ndarray:
+        """(records, fields): a view, valid until the next append."""
+        return self._rows[:self._count]
 
 
 def csv_text(records: list[GenerationRecord]) -> str:

@@ -25,7 +25,7 @@ from evoseed.faults import FaultInjection
 from evoseed.io.run_folder import RunFolder
 from evoseed.parallel.agreement import check_same_state, on_every_rank
 from evoseed.policies.normalization import ObservationStatistics
-from evoseed.record import GenerationRecord, steps_per_second
+from evoseed.record import GenerationRecord, LogArray, steps_per_second
 from evoseed.signals import FORWARDED, StopRequest
 from evoseed.task import Task
 
@@ -68,6 +68,7 @@ class Run:
         self.max_steps = a.maxsteps_total
         self.max_generations = max_generations
         self.records: list[GenerationRecord] = []
+        self.log = LogArray()  # the records as the checkpoint's array
         self.fault = FaultInjection.from_environment()
         self.total_timings: dict[str, float] = {}
         self.stop = stop or StopRequest()
@@ -83,7 +84,7 @@ class Run:
         extra = {f"norm_{k}": v for k, v in self.norms.items()}
         if self.obs_stats is not None:
             extra["obs_stats"] = self.obs_stats.to_array()
-        self.folder.write_checkpoint(self.seed, self.es.state, self.records, self.config, runtime, finished,
+        self.folder.write_checkpoint(self.seed, self.es.state, self.log.rows, self.config, runtime, finished,
                                      self.noise_mode, extra)
 
     def restore(self, meta: dict, arrays: dict) -> None:
@@ -93,6 +94,7 @@ class Run:
             self.noise_mode = self.evaluator.noise_mode = resolve_noise_mode(self.config.adapt.noise_mode,
                                                                              meta.get("noise_mode"))
         self.records = [GenerationRecord.from_log_row(row) for row in arrays["log"]]
+        self.log = LogArray(arrays["log"])
         self.elapsed_before = float(meta.get("runtime", 0.0))
         if self.obs_stats is not None and "obs_stats" in arrays:
             self.obs_stats = ObservationStatistics.from_array(arrays["obs_stats"])
@@ -137,7 +139,7 @@ class Run:
         t_update = time.perf_counter()
         noise_sum, noise_times = self.evaluator.noise_sum(es, es.pair_weights(samples.fitness))
         info = es.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, noise_sum=noise_sum)
-        update_s = time.perf_counter() - t_update - noise_times.noise - noise_times.comm
+        update_s = time.perf_counter() - t_update - noise_times.comm  # the noise sum included (issue 15's columns)
         if tested:
             if self._next_generation_certain():
                 test, self._next_samples = self.evaluator.test_and_next_samples(x_gen, es, stop=self.stop.pending)
@@ -159,7 +161,7 @@ class Run:
             check_same_state(self.comm, state.fingerprint(), state.generation)
         end = time.perf_counter()
         update_s += end - t_check
-        times = times + noise_times
+        times = times + PhaseTimes(comm=noise_times.comm)
         record = GenerationRecord(
             generation=state.generation, steps=state.steps, best_fitness=state.best_fitness,
             best_generalisation=state.best_gen_fitness, mean_sample_fitness=info["mean_fitness"],
@@ -169,6 +171,7 @@ class Run:
             idle_share=_idle_share(*rank_seconds), nan_fitness=info["nan_count"],
             generation_steps=state.steps - steps_before, tested=tested)
         self.records.append(record)
+        self.log.append(record)
         for k in ("noise", "evaluate", "wait", "comm", "update"):
             self.total_timings[k] = self.total_timings.get(k, 0.0) + getattr(record, f"{k}_s")
         return record, stop

@@ -16,9 +16,11 @@ formula to the last bit (for the same ``d``).
 from __future__ import annotations
 
 import math
-import numpy as np
 
-__all__ = ["adam_step"]
+import numpy as np
+from numba import njit
+
+__all__ = ["adam_step", "adam_step_compiled"]
 
 
 def adam_step(m: np.ndarray, v: np.ndarray, t: int, direction: np.ndarray, stepsize: float,
@@ -41,3 +43,32 @@ def adam_step(m: np.ndarray, v: np.ndarray, t: int, direction: np.ndarray, steps
     v = beta2 * v + (1.0 - beta2) * (d * d)
     delta = -a * m / (np.sqrt(v) + eps)
     return delta, m, v
+
+
+def adam_step_compiled(m: np.ndarray, v: np.ndarray, t: int, direction: np.ndarray, stepsize: float,
+                       beta1: float = 0.9, beta2: float = 0.999, eps: float = 1e-8,
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`adam_step` in one compiled pass over the parameters (the generation loop's fast path):
+    the same operations in the same order, so the same doubles (tests/test_es.py), without a
+    dozen array temporaries."""
+    if isinstance(t, bool) or int(t) != t or t < 1:
+        raise ValueError(f"t is the 1-based step number and must be an int >= 1, got {t!r}")
+    t = int(t)
+    d = np.ascontiguousarray(direction, dtype=np.float64)
+    if d.shape != np.shape(m) or d.shape != np.shape(v) or d.ndim != 1:
+        raise ValueError(f"direction, m and v must be 1-D of the same shape, got {d.shape}, "
+                         f"{np.shape(m)}, {np.shape(v)}")
+    a = stepsize * math.sqrt(1.0 - beta2 ** t) / (1.0 - beta1 ** t)
+    return _adam_pass(np.asarray(m, dtype=np.float64), np.asarray(v, dtype=np.float64), d, a, beta1, beta2, eps)
+
+
+@njit(cache=True)
+def _adam_pass(m, v, d, a, beta1, beta2, eps):
+    n = d.shape[0]
+    delta, m_new, v_new = np.empty(n), np.empty(n), np.empty(n)
+    for i in range(n):
+        mi = beta1 * m[i] + (1.0 - beta1) * d[i]
+        vi = beta2 * v[i] + (1.0 - beta2) * (d[i] * d[i])
+        m_new[i], v_new[i] = mi, vi
+        delta[i] = -a * mi / (math.sqrt(vi) + eps)
+    return delta, m_new, v_new

@@ -45,10 +45,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .adam import adam_step
+from .adam import adam_step_compiled
 from .best_so_far import BestSoFar, checked_pair_ids
 from .noise import PerturbationSource
-from .shaping import centered_ranks, pair_weights
+from .shaping import ranked_pair_weights
 
 __all__ = ["ESState", "OpenAIES", "INITIAL_BEST", "WEIGHT_DECAY"]
 
@@ -223,12 +223,6 @@ class OpenAIES(BestSoFar):
                              f"order [+eps_0, -eps_0, +eps_1, ...]), got shape {fitness_p.shape}")
         return fitness_p
 
-    @staticmethod
-    def _nan_to_worst(fitness_p: np.ndarray) -> tuple[np.ndarray, int]:
-        """NaN and infinite fitness (a diverging policy) rank as the worst value; returns their count."""
-        bad_p = ~np.isfinite(fitness_p)
-        return np.where(bad_p, -np.inf, fitness_p), int(bad_p.sum())
-
     def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float) -> np.ndarray:
         """What evorobotpy tests for generalisation this generation (call it before :meth:`tell`).
 
@@ -236,10 +230,10 @@ class OpenAIES(BestSoFar):
         else the best sample: the top of the stable ascending sort, i.e. of tied best samples
         the one with the *highest* index (evorobotpy's ``index[2B - 1]``). Returns a copy.
         """
-        fitness_p, _ = self._nan_to_worst(self._check_fitness(fitness))
-        order_p = np.argsort(fitness_p, kind="stable")
-        top = int(order_p[-1])
-        if centroid_fitness > fitness_p[top]:
+        fitness_p = self._check_fitness(fitness)
+        top = int(ranked_pair_weights(fitness_p)[2])  # the top of the stable sort, NaN ranked worst
+        best = fitness_p[top] if np.isfinite(fitness_p[top]) else -np.inf
+        if centroid_fitness > best:
             return self.state.centroid.copy()
         return self.candidate(top)
 
@@ -249,8 +243,7 @@ class OpenAIES(BestSoFar):
         What :meth:`tell` weighs the perturbations by; a caller that forms sum_b w_b eps_b itself
         (the ``reduce`` noise mode) passes it to :meth:`tell` as ``noise_sum``.
         """
-        ranked_p, _ = self._nan_to_worst(self._check_fitness(fitness))
-        return pair_weights(centered_ranks(ranked_p))
+        return ranked_pair_weights(self._check_fitness(fitness))[0]
 
     def tell(self, fitness: ArrayLike, centroid_fitness: float | None = None,
              noise_sum: np.ndarray | None = None) -> dict[str, Any]:
@@ -263,15 +256,15 @@ class OpenAIES(BestSoFar):
 
         Returned keys: ``generation`` (the one just completed), ``weights`` (w_b, (B,)),
         ``utilities`` (u, (2B,)), ``nan_count``, ``best_index`` (candidate at the top of the
-        ranking), ``best_sample_fitness``, ``mean_fitness`` (over non-NaN values),
-        ``grad_norm`` (||g||), ``step_norm`` (||delta c||).
+        ranking), ``best_sample_fitness``, ``mean_fitness`` (over non-NaN values).
 
         ``noise_sum`` may supply sum_b w_b eps_b, with w_b from :meth:`pair_weights` (the ``reduce``
         noise mode: each rank sums its own pairs, one exact Allreduce combines them); by default
         every pair is regenerated here.
         """
         fitness_p = self._check_fitness(fitness)
-        ranked_p, nan_count = self._nan_to_worst(fitness_p)
+        # the centred ranks' pair weights, NaN ranked worst; the top of the ranking; the first best sample
+        w_b, u_p, top, first_best, nan_count = ranked_pair_weights(fitness_p)
         state = self.state
         generation = state.generation + 1
         n, B = self.nparams, self.pairs
@@ -279,30 +272,20 @@ class OpenAIES(BestSoFar):
 
         # Best so far over the samples in candidate order, strictly greater replaces: the result
         # of evorobotpy's sequential updateBest is the first index holding the maximum.
-        first_best = int(np.argmax(ranked_p))
-        if ranked_p[first_best] > state.best_fitness:
-            state.best_fitness = float(ranked_p[first_best])
+        if np.isfinite(fitness_p[first_best]) and fitness_p[first_best] > state.best_fitness:
+            state.best_fitness = float(fitness_p[first_best])
             state.best_params = self.candidate(first_best)
         if centroid_fitness is not None:
             self.update_best(centroid_fitness, c_n)
 
-        u_p = centered_ranks(ranked_p)
-        w_b = pair_weights(u_p)
-
         # Regenerate eps_b pair by pair, g += w_b * eps_b element-wise in pair order (compiled,
         # O(n) memory): the same sum whatever BLAS, threads or ranks do.
         if noise_sum is None:
-            g_n = self.noise.weighted_sum(generation, np.arange(B), w_b)
-        else:
-            g_n = np.array(noise_sum, dtype=np.float64)
-            assert g_n.shape == (n,), g_n.shape
-        g_n /= 2 * B
-
-        if self.wdecay:
-            d_n = -g_n + WEIGHT_DECAY * c_n
-        else:
-            d_n = -g_n
-        delta_n, m_n, v_n = adam_step(state.m, state.v, generation, d_n, self.stepsize)
+            noise_sum = self.noise.weighted_sum(generation, np.arange(B), w_b)
+        assert np.shape(noise_sum) == (n,), np.shape(noise_sum)
+        g_n = np.asarray(noise_sum, dtype=np.float64) / (2 * B)
+        d_n = -g_n + WEIGHT_DECAY * c_n if self.wdecay else -g_n
+        delta_n, m_n, v_n = adam_step_compiled(state.m, state.v, generation, d_n, self.stepsize)
 
         state.centroid = c_n + delta_n  # a new array: earlier copies of the centroid stay valid
         state.m = m_n
@@ -310,15 +293,12 @@ class OpenAIES(BestSoFar):
         state.generation = generation
 
         finite_p = fitness_p[np.isfinite(fitness_p)]
-        top = int(np.argsort(ranked_p, kind="stable")[-1])
         return {
             "generation": generation,
             "weights": w_b,
             "utilities": u_p,
-            "nan_count": nan_count,
-            "best_index": top,
+            "nan_count": int(nan_count),
+            "best_index": int(top),
             "best_sample_fitness": float(fitness_p[top]),
             "mean_fitness": float(finite_p.mean()) if finite_p.size else float("nan"),
-            "grad_norm": float(np.linalg.norm(g_n)),
-            "step_norm": float(np.linalg.norm(delta_n)),
         }

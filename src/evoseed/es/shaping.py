@@ -10,9 +10,10 @@ order: of equal fitnesses, the lower index gets the lower rank (a stable sort).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
-__all__ = ["centered_ranks", "pair_weights"]
+__all__ = ["centered_ranks", "pair_weights", "ranked_pair_weights"]
 
 
 def centered_ranks(fitness: ArrayLike) -> np.ndarray:
@@ -44,3 +45,31 @@ def pair_weights(u: ArrayLike) -> np.ndarray:
         raise ValueError(f"u must be 1-D with an even, non-zero length, got shape {u_p.shape}")
     w_b = u_p[0::2] - u_p[1::2]
     return w_b
+
+
+@njit(cache=True)
+def ranked_pair_weights(fitness_p: np.ndarray):
+    """(w_b, u_p, top, first_best, nan_count) of a (2B,) fitness vector in one compiled call, every
+    non-finite value ranked worst (as -inf): ``pair_weights(centered_ranks(f))``, the centred ranks,
+    the last index of the stable ascending sort (of tied best values the highest index), the first
+    index of the best value, how many values are not finite. The generation loop's fast path;
+    tests/test_es.py holds it equal to the readable functions above."""
+    npop = fitness_p.shape[0]
+    ranked_p = np.empty(npop)
+    bad, first_best = 0, 0
+    for i in range(npop):
+        if np.isfinite(fitness_p[i]):
+            ranked_p[i] = fitness_p[i]
+        else:
+            ranked_p[i] = -np.inf
+            bad += 1
+        if ranked_p[i] > ranked_p[first_best]:
+            first_best = i
+    order_p = np.argsort(ranked_p, kind="mergesort")  # stable
+    u_p = np.empty(npop)
+    for i in range(npop):
+        u_p[order_p[i]] = i / (npop - 1) - 0.5
+    w_b = np.empty(npop // 2)
+    for b in range(npop // 2):
+        w_b[b] = u_p[2 * b] - u_p[2 * b + 1]
+    return w_b, u_p, order_p[npop - 1], first_best, bad

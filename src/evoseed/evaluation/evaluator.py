@@ -63,7 +63,7 @@ def phase_chunks(config, nparams: int, groups: list[list[int]], pairs: int | Non
     pairs = config.adapt.pairs if pairs is None else pairs
     ntrials = config.policy.ntrials
     max_chunk = (chunk_genotypes(nparams) - 4) * ntrials
-    return (PhaseChunks((2 * pairs + 1) * ntrials, groups, max_chunk=max_chunk),
+    return (PhaseChunks((2 * pairs + 1) * ntrials, groups, max_chunk=max_chunk, align=2 * ntrials),
             PhaseChunks(config.policy.nttrials, groups))
 
 
@@ -71,7 +71,7 @@ def folded_chunks(config, nparams: int, groups: list[list[int]], pairs: int | No
     """The chunks of a phase of a generation's samples + centroid followed by the previous generation's
     generalisation test (:meth:`Evaluator.test_and_next_samples`)."""
     samples, _ = phase_chunks(config, nparams, groups, pairs)
-    return PhaseChunks(samples.items + config.policy.nttrials, groups, max_chunk=samples.max_chunk)
+    return PhaseChunks(samples.items + config.policy.nttrials, groups, max_chunk=samples.max_chunk, align=2 * config.policy.ntrials)
 
 
 def values_sent_per_generation(config, nparams: int, ranks: int) -> float:
@@ -124,6 +124,17 @@ class Evaluator:
         self._owned_pairs: list[np.ndarray] = []  # reduce mode: this generation's pairs summed here
         self.normalize = task.network.normalize
         self.stats_width = 2 * task.ninputs + 1
+        self._streams: dict[int, object] = {}  # phase size -> its stream, reused (:meth:`_stream`)
+
+    def _stream(self, items: int, collect: np.ndarray | None = None):
+        """The task's stream (:class:`evoseed.rollouts.ItemStream`) of a phase of ``items`` items: made
+        once, restarted for every later phase of that size (its buffers stay allocated and in cache)."""
+        stream = self._streams.get(items)
+        if stream is None:
+            stream = self._streams[items] = self.task.stream(items, collect)
+        else:
+            stream.restart(collect)
+        return stream
 
     def collecting(self, generation: int, phase: int, items: int) -> np.ndarray | None:
         """Which of a phase's items feed the observation statistics (None without ``normalize``)."""
@@ -200,7 +211,7 @@ class Evaluator:
         centroid_conditions = self.task.episode_conditions(self.seed, keys.EPISODES, generation, episodes=self.ntrials)
         self._owned_pairs = []
         collect = self.collecting(generation, 0, self.sample_chunks.items)
-        stream = self.task.stream(self.sample_chunks.items, collect)
+        stream = self._stream(self.sample_chunks.items, collect)
         phase = run_phase(self.comm, self.sample_chunks, self.taker,
                           lambda lo, hi: self._feed_samples(stream, es, generation, centroid_conditions, lo, hi),
                           stream, stop, collect, self.stats_width)
@@ -212,7 +223,7 @@ class Evaluator:
         """Mean return of ``params_n`` over the generalisation episodes of ``generation``."""
         collect = self.collecting(generation, 1, self.nttrials)
         params = np.asarray(params_n, dtype=np.float64)[None, :]
-        stream = self.task.stream(self.nttrials, collect)
+        stream = self._stream(self.nttrials, collect)
         phase = run_phase(self.comm, self.test_chunks, self.taker, lambda lo, hi: self._feed_test(stream, params, lo, hi),
                           stream, collect=collect, width=self.stats_width)
         return TestResults(float(phase.returns.mean()), phase.steps, phase.times, phase.rank_seconds, phase.stats)
@@ -231,7 +242,7 @@ class Evaluator:
         self._owned_pairs = []
         params = np.asarray(params_n, dtype=np.float64)[None, :]
         split = self.sample_chunks.items
-        stream = self.task.stream(self.folded_chunks.items)
+        stream = self._stream(self.folded_chunks.items)
 
         def feed(lo: int, hi: int) -> float:
             built = self._feed_samples(stream, es, generation, centroid_conditions, lo, min(hi, split)) if lo < split else 0.0

@@ -13,9 +13,10 @@ from dataclasses import dataclass, fields
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from evoseed.evaluation.schedule import ChunkTaker, PhaseChunks
-from evoseed.evaluation.wire import Gathered, Report, concatenated_ranges, decode_gathered
+from evoseed.evaluation.wire import _HEAD, _TAIL, place_reports
 
 
 @dataclass
@@ -47,21 +48,39 @@ class PhaseResult:
 FeedChunk = Callable[[int, int], float]
 
 
-def chunk_items(edges: np.ndarray, chunk_ids: np.ndarray) -> np.ndarray:
-    """The items of the listed chunks, chunk after chunk in the order listed (chunk j holds items
-    edges[j] .. edges[j + 1] - 1)."""
-    chunk_ids = np.asarray(chunk_ids, dtype=np.int64)
-    return concatenated_ranges(edges[chunk_ids], edges[chunk_ids + 1] - edges[chunk_ids])
-
-
-def gathered_items(chunks: PhaseChunks, gathered: Gathered) -> np.ndarray:
-    """The items of every rank's reported chunks, in the reports' order (each node's chunk ids index
-    that node's edges): what the gathered returns and statistics rows belong to."""
-    ids = gathered.chunks
-    if len(chunks.edges) > 1:
-        ids = ids + chunks.first_chunk[np.repeat(chunks.rank_node, gathered.chunk_counts)]
-    lo = chunks.all_lo[ids]
-    return concatenated_ranges(lo, chunks.all_hi[ids] - lo)
+@njit(cache=True)
+def own_message(edges, done, split, returns, steps, flags, row_of, stats, stop):
+    """This rank's encoded :class:`evoseed.evaluation.wire.Report` of a phase, straight from its
+    stream's results (item order): the chunks ``done`` (chunk j holds items edges[j] .. edges[j + 1] - 1)
+    in the order run, their items' returns and collecting items' statistics rows chunk after chunk,
+    their steps before item ``split`` and from it on, the stop flag; the compute seconds (the
+    next-to-last value) left 0 for the caller. tests/test_schedule.py holds it to ``Report.encode``."""
+    count, rows = 0, 0
+    for j in done:
+        for item in range(edges[j], edges[j + 1]):
+            count += 1
+            rows += flags[item]
+    k, width = done.shape[0], stats.shape[1]
+    message = np.empty(_HEAD + k + count + rows * width + _TAIL)
+    message[0], message[1], message[2] = k, count, rows * width
+    at, row_at = _HEAD + k, _HEAD + k + count
+    first_steps, later_steps = 0, 0
+    for c in range(k):
+        j = done[c]
+        message[_HEAD + c] = j
+        for item in range(edges[j], edges[j + 1]):
+            message[at] = returns[item]
+            at += 1
+            if item < split:
+                first_steps += steps[item]
+            else:
+                later_steps += steps[item]
+            if flags[item]:
+                for w in range(width):
+                    message[row_at + w] = stats[row_of[item], w]
+                row_at += width
+    message[row_at], message[row_at + 1], message[row_at + 2], message[row_at + 3] = first_steps, later_steps, 0.0, stop
+    return message
 
 
 def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChunk, stream, stop: bool = False,
@@ -77,27 +96,21 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
         building += feed_chunk(*chunks.bounds(comm.rank, j))
         done.append(j)
     all_returns, all_steps, all_stats = stream.finish()
-    mine = chunk_items(chunks.edges[node], np.asarray(done, dtype=np.int64))  # this rank's items, chunk by chunk
-    flags = np.zeros(chunks.items, dtype=np.bool_) if collect is None else collect
-    row_of = np.cumsum(flags) - 1  # the row of a collecting item among all of the phase's, in item order
-    returns = all_returns[mine]
-    later = mine >= (chunks.items if split is None else split)
-    steps, later_steps = int(all_steps[mine[~later]].sum()), int(all_steps[mine[later]].sum())
-    stats = all_stats[row_of[mine[flags[mine]]]].reshape(-1)
+    flags, row_of, collecting = chunks.collecting(collect)
+    message = own_message(chunks.edges[node], np.asarray(done, dtype=np.int64), chunks.items if split is None else split,
+                          all_returns, all_steps, flags, row_of, all_stats, stop)
     t1 = time.perf_counter()
-    message = Report(np.asarray(done, dtype=np.int64), returns, steps, t1 - t0, stop, stats, later_steps).encode()
-    sizes = comm.allgather_vectors(np.array([float(message.size)]), [1] * comm.size)
-    gathered = decode_gathered(comm.allgather_vectors(message, [int(s) for s in sizes]), sizes)
+    message[-2] = t1 - t0  # the compute seconds
+    sizes = comm.allgather_vectors(np.array([float(message.size)]), [1] * comm.size).astype(np.int64)
+    gathered = comm.allgather_vectors(message, [int(s) for s in sizes])
     t2 = time.perf_counter()
 
     placed = np.empty(chunks.items)
-    items = gathered_items(chunks, gathered)
-    placed[items] = gathered.returns
-    collecting = items[flags[items]]
-    placed_stats = np.empty((int(flags.sum()), width))
-    placed_stats[row_of[collecting]] = gathered.stats.reshape(collecting.size, width)
-    rank_seconds = gathered.seconds
+    placed_stats = np.empty((collecting, width))
+    per_rank = np.empty((comm.size, 4))  # steps, later steps, seconds, stop
+    steps, later_steps, stopped = place_reports(gathered, sizes, chunks.all_lo, chunks.all_hi, chunks.rank_base, flags,
+                                                row_of, placed, placed_stats, per_rank)
+    rank_seconds = per_rank[:, 2]
     wait = float(rank_seconds.max() - rank_seconds[comm.rank])
     times = PhaseTimes(noise=building, evaluate=t1 - t0 - building, wait=wait, comm=max(t2 - t1 - wait, 0.0))
-    return PhaseResult(placed, int(gathered.steps.sum()), rank_seconds, bool(gathered.stop.any()), times,
-                       placed_stats, int(gathered.later_steps.sum()))
+    return PhaseResult(placed, int(steps), rank_seconds, bool(stopped), times, placed_stats, int(later_steps))

@@ -37,18 +37,24 @@ def node_ranges(items: int, groups: list[list[int]]) -> list[tuple[int, int]]:
     return list(zip(edges[:-1], edges[1:]))
 
 
-def guided_chunks(lo: int, hi: int, workers: int, max_chunk: int | None = None, min_chunk: int = 1) -> np.ndarray:
+def guided_chunks(lo: int, hi: int, workers: int, max_chunk: int | None = None, min_chunk: int = 1,
+                  align: int = 1) -> np.ndarray:
     """Boundaries of the chunks of [lo, hi): each chunk takes 1/(2 * workers) of what is left
     (at least ``min_chunk``, at most ``max_chunk`` items), so the first chunks are large (few
     trips to the counter) and the last are single items (ranks finish within about one episode
-    of each other). Returns the (chunks + 1,) edges."""
+    of each other). A chunk of at least ``align`` items ends on a multiple of ``align`` (the sample
+    phase aligns on candidate pairs, so no pair is built by two chunks). Returns the (chunks + 1,) edges."""
     edges = [lo]
     start = lo
     while start < hi:
         take = max(min_chunk, -(-(hi - start) // (2 * workers)))
         if max_chunk is not None:
             take = min(take, max_chunk)
-        start = min(hi, start + take)
+        end = min(hi, start + take)
+        if take >= align and end < hi:  # the nearest multiple of align (ties: the lower), still past start
+            down = end - end % align
+            end = down if end - down <= align // 2 else min(hi, down + align)
+        start = end
         edges.append(start)
     return np.asarray(edges, dtype=np.int64)
 
@@ -56,15 +62,26 @@ def guided_chunks(lo: int, hi: int, workers: int, max_chunk: int | None = None, 
 class PhaseChunks:
     """The chunks of one phase: per node, the edges of its guided chunks; the same on every rank."""
 
-    def __init__(self, items: int, groups: list[list[int]], max_chunk: int | None = None):
+    def __init__(self, items: int, groups: list[list[int]], max_chunk: int | None = None, align: int = 1):
         self.items, self.max_chunk = items, max_chunk
-        self.edges = [guided_chunks(lo, hi, len(g), max_chunk) for (lo, hi), g in zip(node_ranges(items, groups), groups)]
+        self.edges = [guided_chunks(lo, hi, len(g), max_chunk, align=align)
+                      for (lo, hi), g in zip(node_ranges(items, groups), groups)]
         self.node_of_rank = {r: k for k, g in enumerate(groups) for r in g}
         # every node's chunks in one list (node n's chunk j is chunk first_chunk[n] + j), for placing returns
         self.first_chunk = np.cumsum([0] + [len(e) - 1 for e in self.edges]).astype(np.int64)
         self.all_lo = np.concatenate([e[:-1] for e in self.edges])
         self.all_hi = np.concatenate([e[1:] for e in self.edges])
         self.rank_node = np.array([self.node_of_rank[r] for r in range(len(self.node_of_rank))], dtype=np.int64)
+        self.rank_base = self.first_chunk[self.rank_node]  # rank r's chunk j is chunk rank_base[r] + j of all_lo/all_hi
+        self._none_collect = np.zeros(items, dtype=np.bool_), np.zeros(items, dtype=np.int64), 0
+
+    def collecting(self, collect: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, int]:
+        """(flags, row, count) of the items whose observation statistics travel (``collect``, or none):
+        row[i] is item i's row among the flagged ones, in item order."""
+        if collect is None:
+            return self._none_collect
+        flags = np.asarray(collect, dtype=np.bool_)
+        return flags, np.cumsum(flags) - 1, int(flags.sum())
 
     def count(self, node: int) -> int:
         return len(self.edges[node]) - 1

@@ -8,7 +8,8 @@ As float64 values, in this order::
      generalisation test run with the next generation's samples), compute seconds, stop flag]
 
 Steps are integers below 2**53, exact in a float64. Every rank gathers every rank's message
-(one 8-byte Allgather of the sizes, then one Allgatherv) and decodes them all alike.
+(one 8-byte Allgather of the sizes, then one Allgatherv) and decodes them all alike
+(:func:`place_reports`; tests/test_evaluate.py holds it to a loop over the reports).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 _HEAD, _TAIL = 3, 4
 
@@ -38,43 +40,38 @@ class Report:
                               ).astype(np.float64)
 
 
-
-def concatenated_ranges(starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-    """starts[0] .. starts[0] + lengths[0] - 1, then starts[1] .. , ... as one int64 array: a
-    vectorised expansion instead of a Python loop over ranks or chunks."""
-    starts, lengths = np.asarray(starts, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
-    before = np.cumsum(lengths) - lengths  # where each range begins in the output
-    return np.repeat(starts - before, lengths) + np.arange(int(lengths.sum()), dtype=np.int64)
-
-
-@dataclass
-class Gathered:
-    """Every rank's report of a phase, decoded at once: arrays over the ranks and their chunks, rank
-    by rank (each rank's chunks in the order it ran them)."""
-
-    chunk_counts: np.ndarray  # (P,) chunks each rank ran
-    chunks: np.ndarray  # (sum of the counts,) int64 chunk ids
-    returns: np.ndarray  # the returns of those chunks' items, in the same order
-    stats: np.ndarray  # their collecting items' statistics rows, flattened, in the same order
-    steps: np.ndarray  # (P,) int64
-    later_steps: np.ndarray  # (P,) int64, of the phase's second part
-    seconds: np.ndarray  # (P,)
-    stop: np.ndarray  # (P,) bool
-
-
-def decode_gathered(gathered: np.ndarray, sizes) -> Gathered:
-    """The concatenated messages of every rank (rank r's is ``sizes[r]`` values long), decoded with a
-    fixed number of array operations whatever the rank count (docs/scaling.md: a loop over ranks cost
-    about 10 us a rank on every rank)."""
-    sizes = np.asarray(sizes, dtype=np.int64)
-    starts = np.cumsum(sizes) - sizes
-    k, m, s = (gathered[starts + i].astype(np.int64) for i in range(_HEAD))
-    body = starts + _HEAD
-    tail = body + k + m + s
-    return Gathered(k, gathered[concatenated_ranges(body, k)].astype(np.int64),
-                    gathered[concatenated_ranges(body + k, m)], gathered[concatenated_ranges(body + k + m, s)],
-                    gathered[tail].astype(np.int64), gathered[tail + 1].astype(np.int64), gathered[tail + 2].copy(),
-                    gathered[tail + 3] != 0.0)
+@njit(cache=True)
+def place_reports(gathered, sizes, chunk_lo, chunk_hi, chunk_base, flags, row_of, placed, placed_stats, per_rank):
+    """Decode the concatenated messages of every rank (rank r's is ``sizes[r]`` values long) and put
+    each return where its item belongs: rank r's chunk id j is chunk ``chunk_base[r] + j`` of the
+    tables ``chunk_lo``/``chunk_hi`` (items [lo, hi)), its returns go to ``placed[lo:hi]`` and the
+    statistics rows of its items that ``flags`` marks to ``placed_stats[row_of[item]]``;
+    ``per_rank[r]`` gets [steps, later steps, compute seconds, stop]. Returns the sums of the steps
+    and later steps over the ranks and whether any rank asked to stop. One compiled pass, whatever
+    the rank count (docs/scaling.md: placing in numpy cost about 0.3 ms a phase on every rank)."""
+    width = placed_stats.shape[1]
+    start, steps, later_steps, stop = 0, 0, 0, False
+    for r in range(sizes.shape[0]):
+        k, m, s = int(gathered[start]), int(gathered[start + 1]), int(gathered[start + 2])
+        value = start + _HEAD + k  # the next return
+        row = value + m  # the next statistics value
+        for c in range(k):
+            j = chunk_base[r] + int(gathered[start + _HEAD + c])
+            for item in range(chunk_lo[j], chunk_hi[j]):
+                placed[item] = gathered[value]
+                value += 1
+                if flags[item]:
+                    for w in range(width):
+                        placed_stats[row_of[item], w] = gathered[row + w]
+                    row += width
+        tail = start + _HEAD + k + m + s
+        for i in range(_TAIL):
+            per_rank[r, i] = gathered[tail + i]
+        steps += int(gathered[tail])
+        later_steps += int(gathered[tail + 1])
+        stop = stop or gathered[tail + 3] != 0.0
+        start += sizes[r]
+    return steps, later_steps, stop
 
 
 def values_sent_per_rank(chunks_per_phase: list[int], items_per_phase: list[int], size: int) -> float:

@@ -121,14 +121,15 @@ class RunFolder:
             if array is not None:
                 save_npy_atomic(f"{stem}{suffix}.npy", array)
 
-    def write_checkpoint(self, seed: int, state, records: list[GenerationRecord], config: Config, runtime: float,
+    def write_checkpoint(self, seed: int, state, log: np.ndarray, config: Config, runtime: float,
                          finished: bool, noise_mode: str, extra: dict[str, np.ndarray] | None = None) -> None:
-        """The whole state of seed ``seed``'s run, atomically."""
+        """The whole state of seed ``seed``'s run, atomically; ``log`` the generations' rows
+        (:class:`evoseed.record.LogArray`)."""
         scalars, arrays = state.to_arrays()
         source = Path(config.path)
         meta = dict(scalars, seed=seed, finished=finished, runtime=runtime, noise_mode=noise_mode,
                     config_ini=source.read_text() if source.is_file() else config.to_ini())
-        log = np.asarray([r.log_row() for r in records], dtype=np.float64).reshape(-1, len(LOG_FIELDS))
+        log = np.asarray(log, dtype=np.float64).reshape(-1, len(LOG_FIELDS))
         save_checkpoint(self.checkpoint_path(seed), meta, dict(arrays, log=log, **(extra or {})))
 
     def read_checkpoint(self, seed: int, config: Config, nparams: int) -> tuple[dict, dict] | None:

@@ -73,12 +73,24 @@ class ItemStream:
     """
 
     def __init__(self, rollout, items: int, item_collect=None, run_items=None):
-        flags, stats = rollout.collection(item_collect, items)
+        self._rollout = rollout
         self._items = run_items or rollout.items
-        self.rows = np.where(flags, np.cumsum(flags) - 1, -1).astype(np.int64)
-        self.returns = np.full(items, np.nan)
-        self.steps = np.zeros(items, dtype=np.int64)
-        self.stats = stats  # one spare row at the end (the kernels' scratch for items that do not collect)
+        self.returns = np.empty(items)
+        self.steps = np.empty(items, dtype=np.int64)
+        self._collecting = None
+        self.restart(item_collect)
+
+    def restart(self, item_collect=None) -> None:
+        """Ready for another phase of as many items, its buffers reused (a phase's set-up runs on
+        every rank, so it costs what does not divide; docs/scaling.md). The caller has read the
+        last phase's results."""
+        if self._collecting is not False or item_collect is not None:
+            # the statistics rows, one spare at the end (the kernels' scratch for items that do not collect)
+            flags, self.stats = self._rollout.collection(item_collect, self.returns.size)
+            self.rows = np.where(flags, np.cumsum(flags) - 1, -1).astype(np.int64)
+            self._collecting = item_collect is not None
+        self.returns.fill(np.nan)
+        self.steps.fill(0)
 
     def feed(self, lo, params_kn, conditions, item_genotype, item_condition, item_key=None) -> None:
         hi = lo + len(item_genotype)

@@ -211,6 +211,12 @@ class LaneStream(ItemStream):
         item_key = item_genotype if item_key is None else np.ascontiguousarray(item_key, dtype=np.int64)
         self._call(lo, params_kn, states_s6, item_genotype, item_state, item_key, drain=False)
 
+    def restart(self, item_collect=None) -> None:
+        super().restart(item_collect)
+        if hasattr(self, "lane_ints"):  # (made in __init__ after the first restart)
+            self.lane_ints[1].fill(-1)  # genotype keys are a phase's: every lane reloads its weights
+            self.lane_ints[4][0] = 0
+
     def finish(self):
         none = np.zeros(0, np.int64)
         self._call(0, np.zeros((1, self.kernel.nparams)), np.zeros((1, 6)), none, none, none, drain=True)

@@ -147,6 +147,27 @@ def _least_cpu(step, es, repeats: int) -> tuple[float, float]:
     return min(cpu), min(wall)
 
 
+def _checkpoint_cpu(run, repeats: int) -> float:
+    """CPU seconds of rank 0's checkpoint of ``run`` as it stands (its generation's records and state),
+    least of ``repeats``, written to a scratch folder (the measured run's own stays as it is)."""
+    import tempfile
+
+    from evoseed.io.run_folder import RunFolder
+
+    own = run.folder
+    seconds = []
+    with tempfile.TemporaryDirectory() as scratch:
+        run.folder = RunFolder(scratch)
+        try:
+            for _ in range(repeats + 1):  # the first creates the file
+                c0 = time.process_time()
+                run.checkpoint(0.0)
+                seconds.append(time.process_time() - c0)
+        finally:
+            run.folder = own
+    return min(seconds[1:])
+
+
 def stream_overheads(task, repeats: int = 3, calls: int = 2000) -> tuple[float, float]:
     """CPU seconds of handing a chunk to the task's stream besides its episodes (a feed of no items)
     and of making a phase's stream (the lanes' buffers), least of ``repeats`` means of ``calls``."""
@@ -295,10 +316,11 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                         edges = chunks.edges[node]
                         prev_c, prev_w = begin
                         # the folded phase's chunks are the other two's items again, cut otherwise (a chunk across
-                        # the boundary is two calls): only its after-chunks part is kept
-                        for j, (c0, c1, w0, w1, steps) in enumerate(timed_task.calls if phase != FOLDED else []):
+                        # the boundary is two calls): only its first chunk (its set-up) and after-chunks part are kept
+                        calls = timed_task.calls if phase != FOLDED else timed_task.calls[:1]
+                        for j, (c0, c1, w0, w1, steps) in enumerate(calls):
                             lo, hi = int(edges[j]), int(edges[j + 1])
-                            built = pairs_built(lo, hi, E, B) if phase == 0 else 0
+                            built = pairs_built(lo, hi, E, B) if phase != 1 else 0
                             row = [generation, ranks, per_node, node, phase, j, lo, hi, int(steps.sum()),
                                    lane_iterations(steps, lanes), built, c1 - c0, c0 - prev_c, w1 - w0, w0 - prev_w]
                             key = (ranks, per_node, node, phase, j)
@@ -341,6 +363,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                 f"{int(test_steps[-1].sum())} test steps, update {1e3 * updates[-1][1]:.2f} ms CPU")
 
     feed_s, stream_s = stream_overheads(task, repeats)
+    checkpoint_s = _checkpoint_cpu(run, repeats)
     chunk_a = np.array(chunk_rows, dtype=np.float64)
     return {
         "meta": {"version": COSTS_VERSION, "config": str(config.path), "environment": config.adapt.environment,
@@ -348,7 +371,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                  "noise_mode": run.noise_mode, "lanes": lanes, "seed": seed, "run_dir": str(run_dir),
                  "generations": done, "layouts": [list(x) for x in layouts], "repeats": repeats,
                  "clock": "process_time", "load_average": list(os.getloadavg()),
-                 "feed_s": feed_s, "stream_s": stream_s,
+                 "feed_s": feed_s, "stream_s": stream_s, "checkpoint_s": checkpoint_s,
                  "folds_test": folds,
                  "measured_at": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())},
         "sample_steps": np.array(sample_steps, dtype=np.int64),  # (G, (2B + 1) E) per-episode steps, item order

@@ -162,7 +162,7 @@ class CostTable:
         # set-up of a phase: a node's first gap less what building its chunk's pairs costs
         first = c["chunk"] == 0
         self.setup = {}
-        for phase in (0, 1):
+        for phase in (0, 1, FOLDED):
             m = first & (c["phase"] == phase)
             extra = c[gap][m] - (self.fitted.gap + self.fitted.pair * c["pairs"][m])
             self.setup[phase] = max(0.0, float(np.median(extra))) if m.any() else 0.0
@@ -175,7 +175,8 @@ class CostTable:
             x = np.stack([np.ones(m.sum()), tc["chunks"][m], tc["ranks"][m]], axis=1)
             self.tail[phase] = (fit_nonnegative(x, tc["cpu_s" if clock == "cpu" else "wall_s"][m]) if m.sum() >= 3
                                 else np.zeros(3))
-        self.setup[FOLDED] = self.setup[0] + self.setup[1]
+        if not (first & (c["phase"] == FOLDED)).any():  # files measured before its first chunk was kept
+            self.setup[FOLDED] = self.setup[0] + self.setup[1]
         if not (tc["phase"] == FOLDED).sum() >= 3:  # files measured before the one phase: both phases' fixed tails
             self.tail[FOLDED] = self.tail[0] + np.array([self.tail[1][0], 0.0, 0.0])
         u = costs["updates"]
@@ -324,13 +325,16 @@ class GenerationResult:
 
 
 #: CPU seconds of rank 0's checkpoint (``Run.checkpoint`` of the ErDpole run at generation 20, least of 5),
-#: written every ``checkpointeach`` (10) generations while the other ranks wait at the next collective
+#: written every ``checkpointeach`` (10) generations while the other ranks wait at the next collective;
+#: costs files measure their own (meta ``checkpoint_s``, the measured run's checkpoint at its generation)
 CHECKPOINT_S = 1.8e-3
 
 
 def simulate_generation(table: CostTable, generation: int, ranks: int, network: Network,
-                        what: WhatIf = WhatIf(), checksum_each: int = 10, checkpoint_s: float = CHECKPOINT_S,
+                        what: WhatIf = WhatIf(), checksum_each: int = 10, checkpoint_s: float | None = None,
                         checkpoint_each: int = 10) -> GenerationResult:
+    if checkpoint_s is None:
+        checkpoint_s = float(table.meta.get("checkpoint_s", CHECKPOINT_S))
     fold = folds_test(table.meta) if what.fold_test is None else what.fold_test
     phases = [simulate_phase(table, generation, phase, ranks, network, what) for phase in ((FOLDED,) if fold else (0, 1))]
     checksum = network.allgatherv(ranks, 64.0) / checksum_each if ranks > 1 else 0.0
