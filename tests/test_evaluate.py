@@ -10,7 +10,7 @@ from evoseed.config import parse_config
 from evoseed.es import OpenAIES
 from evoseed.evaluation import Evaluator
 from evoseed.evaluation.schedule import PhaseChunks
-from evoseed.evaluation.wire import Report, place_reports
+from evoseed.evaluation.wire import Report, own_message, place_reports
 from evoseed.parallel import SerialCommunicator
 from evoseed.task import Task
 
@@ -127,6 +127,39 @@ def test_reduce_mode_owns_every_pair_once(monkeypatch, candidate_bytes):
     exact = es.noise.weighted_sum(1, np.arange(5), w_b)
     np.testing.assert_allclose(total, exact, rtol=0, atol=5 * 2.0**-40)  # the quantum of the integer sum
     assert Evaluator(task, 3, SerialCommunicator(), "shared").noise_sum(es, w_b)[0] is None
+
+
+def test_episode_starts_drawn_ahead_are_the_keyed_ones():
+    """The generations' episode starts, drawn many generations at a time: for any generation asked,
+    in any order, across the blocks' edges, the keyed draw of that generation alone."""
+    task = Task(parse_config(CONFIG.format(same=1), "r.ini"))
+    evaluator = Evaluator(task, 3, SerialCommunicator(), "reduce")
+    for g in (1, 2, evaluator_module.CONDITIONS_AHEAD, evaluator_module.CONDITIONS_AHEAD + 1, 500, 3, 501):
+        alone = task.episode_conditions(3, keys.EPISODES, g, episodes=4)
+        assert evaluator._centroid_conditions(g).tobytes() == alone.tobytes()
+
+
+def test_own_message_is_the_report_of_the_chunks_items_in_the_order_taken():
+    """A rank's encoded report: each chunk's returns (and its collecting items' statistics rows),
+    chunk after chunk in the order run, and its steps split at ``split``, as ``Report.encode`` writes
+    what a loop over the chunks' bounds lists (guided chunks of several node layouts, chunks in a
+    shuffled order, none, one)."""
+    rng = np.random.default_rng(3)
+    for items, groups in ((5010, [[0, 1]]), (500, [[0, 1, 2], [3, 4]]), (7, [[0]])):
+        chunks = PhaseChunks(items, groups)
+        returns, steps = rng.normal(size=items), rng.integers(1, 1000, items)
+        flags, row_of, count = chunks.collecting(rng.random(items) < 0.1)
+        stats = rng.normal(size=(count, 3))
+        split = items // 3
+        for node, edges in enumerate(chunks.edges):
+            for taken in (rng.permutation(chunks.count(node)), np.zeros(0, np.int64), np.array([0])):
+                looped = [i for j in taken for i in range(edges[j], edges[j + 1])]
+                stop = bool(rng.random() < 0.5)
+                expected = Report(np.asarray(taken, np.int64), returns[looped], sum(steps[i] for i in looped if i < split),
+                                  0.0, stop, stats[[row_of[i] for i in looped if flags[i]]].reshape(-1),
+                                  sum(steps[i] for i in looped if i >= split)).encode()
+                got = own_message(edges, np.asarray(taken, np.int64), split, returns, steps, flags, row_of, stats, stop)
+                assert got.tobytes() == expected.tobytes()
 
 
 def test_every_ranks_report_is_placed_where_its_items_belong():

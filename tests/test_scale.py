@@ -244,3 +244,29 @@ def test_cli_config_must_fit_the_costs(capsys):
     assert main(["bench", "scale", "-f", str(hopper)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "measure this config with --measure" in err
+
+
+def test_measure_times_a_real_generation_of_a_small_run(tmp_path):
+    """``bench scale --measure`` end to end on a small run: every layout's chunks and tails, the folded
+    phase's first chunk (its set-up), the update timed after the phase (its noise sum a part of it),
+    the checkpoint and the episode starts' draw; the simulator reads what it wrote."""
+    from evoseed.train import train
+
+    ini = tmp_path / "small.ini"
+    ini.write_text("[ADAPT]\nenvironment = ErDpole\nsampleSize = 6\nsameenvcond = 1\n"
+                   "[POLICY]\nntrials = 3\nnttrials = 4\nmaxsteps = 40\nnhiddens = 3\narchitecture = 3\n")
+    train(str(ini), outdir=str(tmp_path / "run"), quiet=True, max_generations=2, out=lambda *a: None)
+    costs = costs_mod.measure(str(tmp_path / "run"), generations=1, layouts=((1, 1), (2, 2), (4, 2)), repeats=1)
+    meta = costs["meta"]
+    assert meta["generations"] == [3] and meta["folds_test"] and meta["checkpoint_s"] > 0 and meta["conditions_s"] > 0
+    assert costs["sample_steps"].shape == (1, 39) and costs["test_steps"].shape == (1, 4)
+    col = {name: costs["chunks"][:, i] for i, name in enumerate(CHUNK_COLUMNS)}
+    folded = col["phase"] == costs_mod.FOLDED
+    assert folded.any() and (col["chunk"][folded] == 0).all()  # of the folded phase only its first chunk
+    tails = {name: costs["tails"][:, i] for i, name in enumerate(TAIL_COLUMNS)}
+    assert set(tails["phase"]) == {0, 1, costs_mod.FOLDED} and len(tails["phase"]) == 3 * (1 + 1 + 2)
+    generation, cpu, wall, noise, choose = costs["updates"][0]
+    assert generation == 3 and 0 < noise < cpu < wall + 1e-3 and choose > 0
+    table = CostTable(costs)
+    assert simulate_generation(table, 3, 1, Network()).seconds > 0
+    assert table.setup[costs_mod.FOLDED] >= meta["conditions_s"]

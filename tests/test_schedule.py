@@ -72,32 +72,6 @@ def test_chunk_taker_hands_out_each_chunk_of_every_phase_once():
     assert counter.value == sum(PhaseChunks(i, [[0, 1, 2]]).count(0) for i in (500, 7, 0)) + 3 * 3
 
 
-def test_own_message_is_the_report_of_the_chunks_items_in_the_order_taken():
-    """A rank's encoded report: each chunk's returns (and its collecting items' statistics rows),
-    chunk after chunk in the order run, and its steps split at ``split``, as ``Report.encode`` writes
-    what a loop over the chunks' bounds lists (guided chunks of several node layouts, chunks in a
-    shuffled order, none, one)."""
-    from evoseed.evaluation.phase import own_message
-    from evoseed.evaluation.wire import Report
-
-    rng = np.random.default_rng(3)
-    for items, groups in ((5010, [[0, 1]]), (500, [[0, 1, 2], [3, 4]]), (7, [[0]])):
-        chunks = PhaseChunks(items, groups)
-        returns, steps = rng.normal(size=items), rng.integers(1, 1000, items)
-        flags, row_of, count = chunks.collecting(rng.random(items) < 0.1)
-        stats = rng.normal(size=(count, 3))
-        split = items // 3
-        for node, edges in enumerate(chunks.edges):
-            for taken in (rng.permutation(chunks.count(node)), np.zeros(0, np.int64), np.array([0])):
-                looped = [i for j in taken for i in range(edges[j], edges[j + 1])]
-                stop = bool(rng.random() < 0.5)
-                expected = Report(np.asarray(taken, np.int64), returns[looped], sum(steps[i] for i in looped if i < split),
-                                  0.0, stop, stats[[row_of[i] for i in looped if flags[i]]].reshape(-1),
-                                  sum(steps[i] for i in looped if i >= split)).encode()
-                got = own_message(edges, np.asarray(taken, np.int64), split, returns, steps, flags, row_of, stats, stop)
-                assert got.tobytes() == expected.tobytes()
-
-
 def test_aligned_chunks_end_on_pairs_while_they_are_at_least_a_pair():
     """Sample chunks aligned on candidate pairs (20 items of ErDpole): every chunk of at least a pair
     ends on a pair boundary or at the range's end, so no pair is built by two of them; the last

@@ -39,6 +39,8 @@ from evoseed.evaluation.wire import values_sent_per_rank
 
 #: a chunk's candidates are built at once in at most this many bytes of parameters
 CANDIDATE_BYTES = 128 * 2**20
+#: generations whose episode starts are drawn at once (:meth:`Evaluator._centroid_conditions`)
+CONDITIONS_AHEAD = 64
 #: the share of episodes whose observations feed the normalisation (evorobotpy's policy.py: 0.01)
 COLLECT_SHARE = 0.01
 
@@ -125,6 +127,7 @@ class Evaluator:
         self.normalize = task.network.normalize
         self.stats_width = 2 * task.ninputs + 1
         self._streams: dict[int, object] = {}  # phase size -> its stream, reused (:meth:`_stream`)
+        self._conditions_ahead: dict[int, np.ndarray] = {}  # generation -> its episode starts (:meth:`_centroid_conditions`)
 
     def _stream(self, items: int, collect: np.ndarray | None = None):
         """The task's stream (:class:`evoseed.rollouts.ItemStream`) of a phase of ``items`` items: made
@@ -135,6 +138,17 @@ class Evaluator:
         else:
             stream.restart(collect)
         return stream
+
+    def _centroid_conditions(self, generation: int) -> np.ndarray:
+        """The episode starts keyed (seed, EPISODES, generation), which the centroid (and with
+        ``sameenvcond = 1`` every candidate) meets: drawn for CONDITIONS_AHEAD generations at a time,
+        since one keyed draw on its own, between the kernel's calls, costs about 0.25 ms of cold
+        Python on every rank (a tenth of that in a loop). The same arrays either way: pure functions
+        of the keys."""
+        if generation not in self._conditions_ahead:
+            self._conditions_ahead = {g: self.task.episode_conditions(self.seed, keys.EPISODES, g, episodes=self.ntrials)
+                                      for g in range(generation, generation + CONDITIONS_AHEAD)}
+        return self._conditions_ahead[generation]
 
     def collecting(self, generation: int, phase: int, items: int) -> np.ndarray | None:
         """Which of a phase's items feed the observation statistics (None without ``normalize``)."""
@@ -208,7 +222,7 @@ class Evaluator:
         learns of it in the same generation and they all stop together.
         """
         generation = es.state.generation + 1
-        centroid_conditions = self.task.episode_conditions(self.seed, keys.EPISODES, generation, episodes=self.ntrials)
+        centroid_conditions = self._centroid_conditions(generation)
         self._owned_pairs = []
         collect = self.collecting(generation, 0, self.sample_chunks.items)
         stream = self._stream(self.sample_chunks.items, collect)
@@ -238,7 +252,7 @@ class Evaluator:
         is the one the two phases give apart; the times are the whole phase's, in the test's results."""
         assert not self.normalize
         generation = es.state.generation + 1
-        centroid_conditions = self.task.episode_conditions(self.seed, keys.EPISODES, generation, episodes=self.ntrials)
+        centroid_conditions = self._centroid_conditions(generation)
         self._owned_pairs = []
         params = np.asarray(params_n, dtype=np.float64)[None, :]
         split = self.sample_chunks.items

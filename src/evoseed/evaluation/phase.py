@@ -13,10 +13,9 @@ from dataclasses import dataclass, fields
 from typing import Callable
 
 import numpy as np
-from numba import njit
 
 from evoseed.evaluation.schedule import ChunkTaker, PhaseChunks
-from evoseed.evaluation.wire import _HEAD, _TAIL, place_reports
+from evoseed.evaluation.wire import SECONDS_AT, own_message, place_reports
 
 
 @dataclass
@@ -48,41 +47,6 @@ class PhaseResult:
 FeedChunk = Callable[[int, int], float]
 
 
-@njit(cache=True)
-def own_message(edges, done, split, returns, steps, flags, row_of, stats, stop):
-    """This rank's encoded :class:`evoseed.evaluation.wire.Report` of a phase, straight from its
-    stream's results (item order): the chunks ``done`` (chunk j holds items edges[j] .. edges[j + 1] - 1)
-    in the order run, their items' returns and collecting items' statistics rows chunk after chunk,
-    their steps before item ``split`` and from it on, the stop flag; the compute seconds (the
-    next-to-last value) left 0 for the caller. tests/test_schedule.py holds it to ``Report.encode``."""
-    count, rows = 0, 0
-    for j in done:
-        for item in range(edges[j], edges[j + 1]):
-            count += 1
-            rows += flags[item]
-    k, width = done.shape[0], stats.shape[1]
-    message = np.empty(_HEAD + k + count + rows * width + _TAIL)
-    message[0], message[1], message[2] = k, count, rows * width
-    at, row_at = _HEAD + k, _HEAD + k + count
-    first_steps, later_steps = 0, 0
-    for c in range(k):
-        j = done[c]
-        message[_HEAD + c] = j
-        for item in range(edges[j], edges[j + 1]):
-            message[at] = returns[item]
-            at += 1
-            if item < split:
-                first_steps += steps[item]
-            else:
-                later_steps += steps[item]
-            if flags[item]:
-                for w in range(width):
-                    message[row_at + w] = stats[row_of[item], w]
-                row_at += width
-    message[row_at], message[row_at + 1], message[row_at + 2], message[row_at + 3] = first_steps, later_steps, 0.0, stop
-    return message
-
-
 def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChunk, stream, stop: bool = False,
               collect: np.ndarray | None = None, width: int = 0, split: int | None = None) -> PhaseResult:
     """Take chunks until the node's are gone, feeding each to ``stream`` (an
@@ -100,7 +64,7 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
     message = own_message(chunks.edges[node], np.asarray(done, dtype=np.int64), chunks.items if split is None else split,
                           all_returns, all_steps, flags, row_of, all_stats, stop)
     t1 = time.perf_counter()
-    message[-2] = t1 - t0  # the compute seconds
+    message[SECONDS_AT] = t1 - t0
     sizes = comm.allgather_vectors(np.array([float(message.size)]), [1] * comm.size).astype(np.int64)
     gathered = comm.allgather_vectors(message, [int(s) for s in sizes])
     t2 = time.perf_counter()

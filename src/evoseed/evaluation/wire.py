@@ -20,6 +20,8 @@ import numpy as np
 from numba import njit
 
 _HEAD, _TAIL = 3, 4
+#: where a message holds the rank's compute seconds (the next-to-last value)
+SECONDS_AT = -2
 
 
 @dataclass
@@ -38,6 +40,41 @@ class Report:
         return np.concatenate([[len(self.chunks), len(self.returns), self.stats.size], self.chunks, self.returns,
                                self.stats, [self.steps, self.later_steps, self.seconds, float(self.stop)]]
                               ).astype(np.float64)
+
+
+@njit(cache=True)
+def own_message(edges, done, split, returns, steps, flags, row_of, stats, stop):
+    """This rank's encoded :class:`Report` of a phase, straight from its
+    stream's results (item order): the chunks ``done`` (chunk j holds items edges[j] .. edges[j + 1] - 1)
+    in the order run, their items' returns and collecting items' statistics rows chunk after chunk,
+    their steps before item ``split`` and from it on, the stop flag; the compute seconds (the
+    next-to-last value) left 0 for the caller. tests/test_evaluate.py holds it to :meth:`Report.encode`."""
+    count, rows = 0, 0
+    for j in done:
+        for item in range(edges[j], edges[j + 1]):
+            count += 1
+            rows += flags[item]
+    k, width = done.shape[0], stats.shape[1]
+    message = np.empty(_HEAD + k + count + rows * width + _TAIL)
+    message[0], message[1], message[2] = k, count, rows * width
+    at, row_at = _HEAD + k, _HEAD + k + count
+    first_steps, later_steps = 0, 0
+    for c in range(k):
+        j = done[c]
+        message[_HEAD + c] = j
+        for item in range(edges[j], edges[j + 1]):
+            message[at] = returns[item]
+            at += 1
+            if item < split:
+                first_steps += steps[item]
+            else:
+                later_steps += steps[item]
+            if flags[item]:
+                for w in range(width):
+                    message[row_at + w] = stats[row_of[item], w]
+                row_at += width
+    message[row_at], message[row_at + 1], message[row_at + 2], message[row_at + 3] = first_steps, later_steps, 0.0, stop
+    return message
 
 
 @njit(cache=True)

@@ -26,6 +26,7 @@ too, for the validation against runs on this machine (:mod:`evoseed.scale.valida
 
 from __future__ import annotations
 
+import copy
 import heapq
 import json
 import os
@@ -131,22 +132,6 @@ class _TimedTask(ChunkAtATime):
         return out
 
 
-def _least_cpu(step, es, repeats: int) -> tuple[float, float]:
-    """(CPU, wall) seconds of ``step(copy of es)``, each the least of ``repeats`` attempts (one more first,
-    untimed: a first call loads compiled code)."""
-    import copy
-
-    step(copy.deepcopy(es))
-    cpu, wall = [], []
-    for _ in range(repeats):
-        e = copy.deepcopy(es)
-        c0, w0 = time.process_time(), time.perf_counter()
-        step(e)
-        cpu.append(time.process_time() - c0)
-        wall.append(time.perf_counter() - w0)
-    return min(cpu), min(wall)
-
-
 def _checkpoint_cpu(run, repeats: int) -> float:
     """CPU seconds of rank 0's checkpoint of ``run`` as it stands (its generation's records and state),
     least of ``repeats``, written to a scratch folder (the measured run's own stays as it is)."""
@@ -243,6 +228,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     layout (ranks, cores per node) in ``layouts``, each ``repeats`` times; the dict :func:`save` writes."""
     from evoseed.config import load_config
     from evoseed.evaluation import Evaluator
+    from evoseed.evaluation.evaluator import CONDITIONS_AHEAD
     from evoseed.io.run_folder import RunFolder
     from evoseed.parallel.base import SerialCommunicator
     from evoseed.task import Task
@@ -269,6 +255,11 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     B, E = config.adapt.pairs, config.policy.ntrials
 
     warm = Evaluator(task, seed, NodeStandIn([[0]]), run.noise_mode)  # numba caches loaded outside the timings
+    # the generations' episode starts, drawn CONDITIONS_AHEAD at a time in the training: every evaluator here
+    # shares one draw (so no layout's set-up holds it), and its cost a generation is timed apart
+    c0 = time.process_time()
+    warm._centroid_conditions(es.state.generation + 1)
+    conditions_s = (time.process_time() - c0) / CONDITIONS_AHEAD
     warm.taker = ChunkTaker(LocalCounter(), 1)
     warm_samples = warm.samples_and_centroid(es)
     warm.generalisation(es.state.centroid, es.state.generation + 1)
@@ -287,6 +278,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
         generation = es.state.generation + 1
         serial_task = _TimedTask(task)  # one rank's chunks, taken in order: the episodes in item order
         serial = Evaluator(serial_task, seed, NodeStandIn([[0]]), run.noise_mode)
+        serial._conditions_ahead = warm._conditions_ahead
         serial.taker = ChunkTaker(LocalCounter(), 1)
         samples = serial.samples_and_centroid(es)
         sample_steps.append(np.concatenate([c[4] for c in serial_task.calls]))
@@ -295,6 +287,28 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
         test = serial.generalisation(x_gen, generation)
         test_steps.append(np.concatenate([c[4] for c in serial_task.calls]))
         assert (sample_steps[-1].sum(), test_steps[-1].sum()) == (samples.steps, test.steps)
+        # the update as the generation loop runs it (the pair weights, the noise sum, tell, the best
+        # generalisation) and choosing what to test, each timed on a copy of the state right after a
+        # folded phase, where the training runs them: their code cold after the kernel's (three to ten
+        # times what a loop of calls gives); the least over every layout and attempt
+        noise_sum = es.noise.quantized_sum if run.noise_mode == "reduce" else es.noise.weighted_sum
+
+        def update(e) -> tuple[float, float]:
+            """(CPU seconds of the noise sum, CPU seconds of the rest): in the reduce mode the exact sum of
+            every pair here (this process owns them all), handed to tell; in the shared mode tell
+            regenerates them itself (all of it then counted as the rest)."""
+            c0 = time.process_time()
+            w_b = e.pair_weights(samples.fitness)
+            c1 = time.process_time()
+            summed = None
+            if run.noise_mode == "reduce":
+                summed = noise_sum(generation, np.arange(B), w_b).astype(np.float64) / float(2**philox.QUANTUM_BITS)
+            c2 = time.process_time()
+            e.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, noise_sum=summed)
+            e.update_best_generalisation(test.fitness, x_gen)
+            return c2 - c1, (c1 - c0) + (time.process_time() - c2)
+
+        cold = {"noise": [], "rest": [], "wall": [], "choose": []}
         best: dict[tuple, list] = {}  # (ranks, per_node, node, phase, chunk) -> row, least CPU over attempts
         tail_best: dict[tuple, list] = {}
         for attempt in range(repeats):  # attempts outermost: a burst of load on a shared machine hits one only
@@ -302,6 +316,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                 groups = node_groups(ranks, per_node)
                 for node in range(len(groups)):
                     evaluator = Evaluator(timed_task, seed, NodeStandIn(groups, node), run.noise_mode)
+                    evaluator._conditions_ahead = warm._conditions_ahead
                     evaluator.taker = ChunkTaker(LocalCounter(), 1)  # one taker: every chunk of the node, in order
                     for phase, chunks in phases(evaluator):
                         timed_task.calls.clear()
@@ -311,8 +326,20 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                         elif phase == 1:
                             evaluator.generalisation(x_gen, generation)
                         else:  # the training's one phase: (these) samples, then the test
+                            copy_of_es = copy.deepcopy(es)
                             evaluator.test_and_next_samples(x_gen, es)
                         end = (time.process_time(), time.perf_counter())
+                        if phase == phases(evaluator)[-1][0]:  # the generation's last phase: what follows it
+                            if phase != FOLDED:
+                                copy_of_es = copy.deepcopy(es)
+                            w0, c0 = time.perf_counter(), time.process_time()
+                            copy_of_es.generalisation_candidate(samples.fitness, samples.centroid_fitness)
+                            c1 = time.process_time()
+                            noise_cpu, rest_cpu = update(copy_of_es)
+                            cold["wall"].append(time.perf_counter() - w0)
+                            cold["choose"].append(c1 - c0)
+                            cold["noise"].append(noise_cpu)
+                            cold["rest"].append(rest_cpu)
                         edges = chunks.edges[node]
                         prev_c, prev_w = begin
                         # the folded phase's chunks are the other two's items again, cut otherwise (a chunk across
@@ -336,27 +363,9 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                             tail_best[key] = row
         chunk_rows += list(best.values())
         tails += list(tail_best.values())
-        # the update, as the generation loop runs it (tell, then the best generalisation), and its noise sum
-        # (the reduce mode's share that divides over the ranks): each the least of ``repeats`` attempts on
-        # copies of the state, then once for real
-        w_b = es.pair_weights(samples.fitness)
-        noise_sum = es.noise.quantized_sum if run.noise_mode == "reduce" else es.noise.weighted_sum
-        noise_cpu = _least_cpu(lambda e: noise_sum(generation, np.arange(B), w_b), es, repeats)[0]
-        choose = _least_cpu(lambda e: e.generalisation_candidate(samples.fitness, samples.centroid_fitness), es,
-                            repeats)[0]
-
-        def update(e):
-            """As the generation loop: in the reduce mode the exact sum of every pair here (this process
-            owns them all), handed to tell; in the shared mode tell regenerates them itself."""
-            summed = None
-            if run.noise_mode == "reduce":
-                summed = noise_sum(generation, np.arange(B), w_b).astype(np.float64) / float(2**philox.QUANTUM_BITS)
-            e.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, noise_sum=summed)
-            e.update_best_generalisation(test.fitness, x_gen)
-
-        update_cpu, update_wall = _least_cpu(update, es, repeats)
-        update(es)
-        updates.append((generation, update_cpu, update_wall, noise_cpu, choose))
+        update(es)  # for real: the next generation
+        least = {k: min(v) for k, v in cold.items()}
+        updates.append((generation, least["noise"] + least["rest"], least["wall"], least["noise"], least["choose"]))
         done.append(generation)
         if out is not None:
             out(f"generation {generation}: {int(sample_steps[-1].sum())} sample steps, "
@@ -372,6 +381,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                  "generations": done, "layouts": [list(x) for x in layouts], "repeats": repeats,
                  "clock": "process_time", "load_average": list(os.getloadavg()),
                  "feed_s": feed_s, "stream_s": stream_s, "checkpoint_s": checkpoint_s,
+                 "conditions_s": conditions_s,
                  "folds_test": folds,
                  "measured_at": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime())},
         "sample_steps": np.array(sample_steps, dtype=np.int64),  # (G, (2B + 1) E) per-episode steps, item order

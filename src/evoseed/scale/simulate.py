@@ -177,6 +177,8 @@ class CostTable:
                                 else np.zeros(3))
         if not (first & (c["phase"] == FOLDED)).any():  # files measured before its first chunk was kept
             self.setup[FOLDED] = self.setup[0] + self.setup[1]
+        for phase in (0, FOLDED):  # a generation's episode starts, drawn for many generations at once (meta)
+            self.setup[phase] += float(self.meta.get("conditions_s", 0.0))
         if not (tc["phase"] == FOLDED).sum() >= 3:  # files measured before the one phase: both phases' fixed tails
             self.tail[FOLDED] = self.tail[0] + np.array([self.tail[1][0], 0.0, 0.0])
         u = costs["updates"]
