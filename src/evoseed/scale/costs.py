@@ -319,6 +319,8 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                     evaluator._conditions_ahead = warm._conditions_ahead
                     evaluator.taker = ChunkTaker(LocalCounter(), 1)  # one taker: every chunk of the node, in order
                     for phase, chunks in phases(evaluator):
+                        last = phase == phases(evaluator)[-1][0]  # the generation's last phase
+                        copy_of_es = copy.deepcopy(es) if last else None  # for the update after it, made before
                         timed_task.calls.clear()
                         begin = (time.process_time(), time.perf_counter())
                         if phase == 0:
@@ -326,12 +328,9 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                         elif phase == 1:
                             evaluator.generalisation(x_gen, generation)
                         else:  # the training's one phase: (these) samples, then the test
-                            copy_of_es = copy.deepcopy(es)
                             evaluator.test_and_next_samples(x_gen, es)
                         end = (time.process_time(), time.perf_counter())
-                        if phase == phases(evaluator)[-1][0]:  # the generation's last phase: what follows it
-                            if phase != FOLDED:
-                                copy_of_es = copy.deepcopy(es)
+                        if last:  # what follows the phase in the generation loop, timed there
                             w0, c0 = time.perf_counter(), time.process_time()
                             copy_of_es.generalisation_candidate(samples.fitness, samples.centroid_fitness)
                             c1 = time.process_time()
