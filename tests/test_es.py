@@ -194,8 +194,10 @@ def test_candidates_are_rows_of_ask():
     np.testing.assert_array_equal(np.concatenate(shares), x_kn)
     for k in range(10):
         np.testing.assert_array_equal(es.candidate(k), x_kn[k])
-    with pytest.raises(ValueError):
-        es.candidates([5])
+    np.testing.assert_array_equal(es.candidates(np.arange(1, 3)), x_kn[2:6])  # the evaluator's int64 ranges
+    for bad in ([5], np.array([5]), np.array([-1, 2])):
+        with pytest.raises(ValueError, match="pair ids must be in"):
+            es.candidates(bad)
     es.tell(np.arange(10.0))
     assert not np.array_equal(es.ask(), x_kn)  # a new generation, new noise
 

@@ -112,6 +112,11 @@ def test_one_rank_is_the_sum_of_the_costs():
                  for a, b in zip(edges[:-1], edges[1:]))
     assert len(folded.phases) == 1
     assert folded.seconds == pytest.approx(items * 1e-3 + builds + 2e-3 + CHECKPOINT_S / 10)
+    # the schedule alone: the episodes and the pairs' building (the noise sum, here the whole update, divides)
+    alone = simulate_generation(table, 7, 1, Network(), WhatIf(fold_test=True, schedule_only=True))
+    pairs_only = sum(5e-5 * pairs_built(int(a), int(b), meta["ntrials"], meta["pairs"])
+                     for a, b in zip(edges[:-1], edges[1:]))
+    assert alone.seconds == pytest.approx(items * 1e-3 + pairs_only + 2e-3)
 
 
 def test_equal_costs_on_p_ranks():

@@ -155,12 +155,14 @@ def _checkpoint_cpu(run, repeats: int) -> float:
 
 def stream_overheads(task, repeats: int = 3, calls: int = 2000) -> tuple[float, float]:
     """CPU seconds of handing a chunk to the task's stream besides its episodes (a feed of no items)
-    and of making a phase's stream (the lanes' buffers), least of ``repeats`` means of ``calls``."""
+    and of restarting a phase's stream (the evaluator keeps one per phase size, ``ItemStream.restart``),
+    least of ``repeats`` means of ``calls``."""
     none = np.zeros(0, dtype=np.int64)
     params, states = np.zeros((1, task.nparams)), task.episode_conditions(0, 0, episodes=1)
     stream = task.stream(1)
     stream.feed(0, params, states, none, none)
-    feed, make = [], []
+    phase_stream = task.stream(5010)
+    feed, restart = [], []
     for _ in range(repeats):
         c0 = time.process_time()
         for _ in range(calls):
@@ -168,9 +170,9 @@ def stream_overheads(task, repeats: int = 3, calls: int = 2000) -> tuple[float, 
         feed.append((time.process_time() - c0) / calls)
         c0 = time.process_time()
         for _ in range(calls // 10):
-            task.stream(5010)
-        make.append((time.process_time() - c0) / (calls // 10))
-    return min(feed), min(make)
+            phase_stream.restart()
+        restart.append((time.process_time() - c0) / (calls // 10))
+    return min(feed), min(restart)
 
 
 def pairs_built(lo: int, hi: int, episodes: int, pairs: int) -> int:

@@ -102,6 +102,7 @@ WHAT_IFS = (
     ("lanes run on across chunks, test apart", WhatIf(fold_test=False)),
     ("+ test with the next samples: the code as it is", WhatIf(fold_test=True)),
     ("+ chunks of at least 16 episodes", WhatIf(fold_test=True, min_chunk=16)),
+    ("the schedule alone: no fixed cost", WhatIf(fold_test=True, schedule_only=True)),
 )
 WHAT_IF_RANKS = (4, 16, 64, 256, 1024)
 

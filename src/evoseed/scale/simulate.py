@@ -235,7 +235,11 @@ class WhatIf:
     cost), False: each chunk runs on its own until its last episode ends (:func:`schedule_node`, the code
     before LaneStream); ``fold_test``: the generalisation test's episodes run in the next generation's
     sample phase, after its samples (one phase a generation, as the training does without ``normalize``;
-    None: as the measured config, :func:`folds_test`).
+    None: as the measured config, :func:`folds_test`); ``schedule_only``: the costs that do not divide set to
+    0 (the phases' set-up, each chunk's Python but its take and its feed, which order the ranks' race for
+    chunks, placing, the collectives, the update but its noise sum's share, choosing what to test, the
+    checksum, the checkpoint): the episodes on the lanes and the pairs' building as the schedule deals them
+    out, the bound the fixed costs come on top of.
     """
 
     min_chunk: int = 1
@@ -243,6 +247,7 @@ class WhatIf:
     update_divides: bool | None = None
     streaming: bool = True
     fold_test: bool | None = None
+    schedule_only: bool = False
 
 
 def _edges(meta: dict, ranks: int, cores_per_node: int, phase: int, min_chunk: int) -> list[np.ndarray]:
@@ -287,11 +292,17 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
         gap_s, eval_s, hits = table.chunk_seconds(generation, ranks, per_node, node, phase, edges,
                                                   what.fitted_only or what.streaming, gaps_only=what.streaming)
         take_s = network.take_s if ranks > 1 else 0.0
+        setup, stream_s, streamed = table.setup[phase], table.stream_s, table.streamed
+        if what.schedule_only:  # of each chunk's gap only its pairs' building
+            B, E = meta["pairs"], meta["ntrials"]
+            gap_s = np.array([table.fitted.pair * (pairs_built(int(lo), int(hi), E, B) if phase != 1 else 0)
+                              for lo, hi in zip(edges[:-1], edges[1:])])
+            setup, stream_s = 0.0, 0.0  # the take and the feed stay: they order the ranks' race for chunks
         if what.streaming:
-            s = stream_node(edges, gap_s, table.steps(generation, phase), table.streamed, len(group), take_s,
-                            table.setup[phase] + table.stream_s)
+            s = stream_node(edges, gap_s, table.steps(generation, phase), streamed, len(group), take_s,
+                            setup + stream_s)
         else:
-            s = schedule_node(edges, gap_s, eval_s, len(group), take_s, table.setup[phase])
+            s = schedule_node(edges, gap_s, eval_s, len(group), take_s, setup)
         secs.append(s.seconds)
         nchunks.append(s.chunks)
         neps.append(s.episodes)
@@ -301,9 +312,11 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
     total_chunks = sum(len(e) - 1 for e in all_edges)
     values = values_sent_per_rank([total_chunks], [items], ranks)
     gather = network.allgatherv(ranks, 8.0) + network.allgatherv(ranks, 8.0 * values) if ranks > 1 else 0.0
+    setup, tail = table.setup[phase], table.tail_seconds(phase, total_chunks, ranks)
+    if what.schedule_only:
+        setup, gather, tail = 0.0, 0.0, 0.0
     return PhaseResult(np.concatenate(secs), np.concatenate(nchunks), np.concatenate(neps), building, evaluating,
-                       table.setup[phase], gather, table.tail_seconds(phase, total_chunks, ranks),
-                       measured / max(1, total_chunks))
+                       setup, gather, tail, measured / max(1, total_chunks))
 
 
 @dataclass
@@ -346,5 +359,7 @@ def simulate_generation(table: CostTable, generation: int, ranks: int, network: 
     if divides and ranks > 1:  # the noise sum divides; the rest of tell (Adam, ranks) does not
         noise = table.noise_s[generation]
         update = update - noise + noise / ranks + network.allreduce(ranks, 8.0 * table.meta["nparams"])
-    return GenerationResult(ranks, min(ranks, network.cores_per_node), phases, update,
-                            table.choose_s[generation] + checksum)
+    other = table.choose_s[generation] + checksum
+    if what.schedule_only:
+        update, other = table.noise_s[generation] / ranks, 0.0
+    return GenerationResult(ranks, min(ranks, network.cores_per_node), phases, update, other)
