@@ -325,12 +325,15 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                         copy_of_es = copy.deepcopy(es) if last else None  # for the update after it, made before
                         timed_task.calls.clear()
                         begin = (time.process_time(), time.perf_counter())
-                        if phase == 0:
-                            evaluator.samples_and_centroid(es)
-                        elif phase == 1:
-                            evaluator.generalisation(x_gen, generation)
-                        else:  # the training's one phase: (these) samples, then the test
-                            evaluator.test_and_next_samples(x_gen, es)
+                        # the stand-in's other ranks report nothing: the means of the phase's returns, which only
+                        # the timings are kept of, take unset values
+                        with np.errstate(invalid="ignore"):
+                            if phase == 0:
+                                evaluator.samples_and_centroid(es)
+                            elif phase == 1:
+                                evaluator.generalisation(x_gen, generation)
+                            else:  # the training's one phase: (these) samples, then the test
+                                evaluator.test_and_next_samples(x_gen, es)
                         end = (time.process_time(), time.perf_counter())
                         if last:  # what follows the phase in the generation loop, timed there
                             w0, c0 = time.perf_counter(), time.process_time()
