@@ -73,7 +73,8 @@ def folded_chunks(config, nparams: int, groups: list[list[int]], pairs: int | No
     """The chunks of a phase of a generation's samples + centroid followed by the previous generation's
     generalisation test (:meth:`Evaluator.test_and_next_samples`)."""
     samples, _ = phase_chunks(config, nparams, groups, pairs)
-    return PhaseChunks(samples.items + config.policy.nttrials, groups, max_chunk=samples.max_chunk, align=2 * config.policy.ntrials)
+    return PhaseChunks(samples.items + config.policy.nttrials, groups, max_chunk=samples.max_chunk,
+                       align=2 * config.policy.ntrials)
 
 
 def values_sent_per_generation(config, nparams: int, ranks: int) -> float:
@@ -127,7 +128,7 @@ class Evaluator:
         self.normalize = task.network.normalize
         self.stats_width = 2 * task.ninputs + 1
         self._streams: dict[int, object] = {}  # phase size -> its stream, reused (:meth:`_stream`)
-        self._conditions_ahead: dict[int, np.ndarray] = {}  # generation -> its episode starts (:meth:`_centroid_conditions`)
+        self._conditions_ahead: dict[int, np.ndarray] = {}  # generation -> its episode starts
 
     def _stream(self, items: int, collect: np.ndarray | None = None):
         """The task's stream (:class:`evoseed.rollouts.ItemStream`) of a phase of ``items`` items: made
@@ -146,7 +147,8 @@ class Evaluator:
         Python on every rank (a tenth of that in a loop). The same arrays either way: pure functions
         of the keys."""
         if generation not in self._conditions_ahead:
-            self._conditions_ahead = {g: self.task.episode_conditions(self.seed, keys.EPISODES, g, episodes=self.ntrials)
+            draw = self.task.episode_conditions
+            self._conditions_ahead = {g: draw(self.seed, keys.EPISODES, g, episodes=self.ntrials)
                                       for g in range(generation, generation + CONDITIONS_AHEAD)}
         return self._conditions_ahead[generation]
 

@@ -61,8 +61,9 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
         done.append(j)
     all_returns, all_steps, all_stats = stream.finish()
     flags, row_of, collecting = chunks.collecting(collect)
-    message = own_message(chunks.edges[node], np.asarray(done, dtype=np.int64), chunks.items if split is None else split,
-                          all_returns, all_steps, flags, row_of, all_stats, stop)
+    split = chunks.items if split is None else split
+    message = own_message(chunks.edges[node], np.asarray(done, dtype=np.int64), split, all_returns, all_steps, flags,
+                          row_of, all_stats, stop)
     t1 = time.perf_counter()
     message[SECONDS_AT] = t1 - t0
     sizes = comm.allgather_vectors(np.array([float(message.size)]), [1] * comm.size).astype(np.int64)
