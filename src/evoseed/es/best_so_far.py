@@ -14,12 +14,15 @@ from numpy.typing import ArrayLike
 __all__ = ["BestSoFar", "checked_pair_ids"]
 
 
-def checked_pair_ids(pair_ids: Iterable[int], pairs: int) -> list[int]:
-    """``pair_ids`` as ints, each in [0, pairs); a ValueError naming the bad ones otherwise."""
-    ids = [int(b) for b in pair_ids]
-    bad = [b for b in ids if not 0 <= b < pairs]
-    if bad:
-        raise ValueError(f"pair ids must be in [0, {pairs}), got {bad[:5]}")
+def checked_pair_ids(pair_ids: Iterable[int], pairs: int) -> np.ndarray:
+    """``pair_ids`` as an int64 array, each in [0, pairs); a ValueError naming the bad ones otherwise.
+    An int64 array (the evaluator's ranges, every chunk) is checked without a Python loop."""
+    if isinstance(pair_ids, np.ndarray) and pair_ids.dtype == np.int64 and pair_ids.ndim == 1:
+        ids = pair_ids
+    else:
+        ids = np.array([int(b) for b in pair_ids], dtype=np.int64)
+    if ids.size and not (0 <= ids.min() and ids.max() < pairs):
+        raise ValueError(f"pair ids must be in [0, {pairs}), got {ids[(ids < 0) | (ids >= pairs)][:5].tolist()}")
     return ids
 
 

@@ -186,15 +186,6 @@ class OpenAIES(BestSoFar):
 
     # -- ask ---------------------------------------------------------------------------------
 
-    def _check_pairs(self, pair_ids: Iterable[int]) -> np.ndarray:
-        """int64 pair ids, each in [0, pairs); the evaluator's ranges (int64 arrays) checked at once."""
-        if isinstance(pair_ids, np.ndarray) and pair_ids.dtype == np.int64 and pair_ids.ndim == 1:
-            if pair_ids.size and not (0 <= pair_ids.min() and pair_ids.max() < self.pairs):
-                bad = pair_ids[(pair_ids < 0) | (pair_ids >= self.pairs)]
-                raise ValueError(f"pair ids must be in [0, {self.pairs}), got {bad[:5].tolist()}")
-            return pair_ids
-        return np.array(checked_pair_ids(pair_ids, self.pairs), dtype=np.int64)
-
     def candidates(self, pair_ids: Iterable[int], out: np.ndarray | None = None) -> np.ndarray:
         """Candidates of the listed pairs for the generation about to run: (2 * len(pair_ids), n).
 
@@ -202,7 +193,7 @@ class OpenAIES(BestSoFar):
         pair b are rows 2b and 2b + 1 of :meth:`ask`, bit for bit. One MPI rank calls this for
         its share; ``out`` (that shape, float64) is filled in place of a new array.
         """
-        return self.noise.antithetic(self.state.generation + 1, self._check_pairs(pair_ids), self.state.centroid,
+        return self.noise.antithetic(self.state.generation + 1, checked_pair_ids(pair_ids, self.pairs), self.state.centroid,
                                       self.noise_std, out=out)
 
     def ask(self) -> np.ndarray:

@@ -148,8 +148,9 @@ class Evaluator:
         of the keys."""
         if generation not in self._conditions_ahead:
             draw = self.task.episode_conditions
-            self._conditions_ahead = {g: draw(self.seed, keys.EPISODES, g, episodes=self.ntrials)
-                                      for g in range(generation, generation + CONDITIONS_AHEAD)}
+            self._conditions_ahead.clear()  # in place: evaluators that share the dict (bench scale) see the draw
+            self._conditions_ahead.update({g: draw(self.seed, keys.EPISODES, g, episodes=self.ntrials)
+                                           for g in range(generation, generation + CONDITIONS_AHEAD)})
         return self._conditions_ahead[generation]
 
     def collecting(self, generation: int, phase: int, items: int) -> np.ndarray | None:

@@ -184,7 +184,6 @@ class LaneStream(ItemStream):
     for its longest episode) and are drained once, by :meth:`finish`."""
 
     def __init__(self, kernel: DoublePoleLanes, items: int, item_collect=None):
-        super().__init__(kernel, items, item_collect)
         self.kernel = kernel
         lanes, nparams = kernel.lanes, kernel.nparams
         net_state, z, acc = new_lane_buffers(kernel.spec, lanes)
@@ -196,6 +195,7 @@ class LaneStream(ItemStream):
         self._norm = normalization(kernel.network)
         spec = kernel.spec
         self._run = _rollout_for_shape(int(spec[S_INPUTS]), int(spec[S_HIDDENS]), int(spec[S_OUTPUTS]))
+        super().__init__(kernel, items, item_collect)  # after the lanes' buffers: it restarts them
 
     def _call(self, lo, params_kn, states_s6, item_genotype, item_state, item_key, drain):
         k = self.kernel
@@ -213,9 +213,8 @@ class LaneStream(ItemStream):
 
     def restart(self, item_collect=None) -> None:
         super().restart(item_collect)
-        if hasattr(self, "lane_ints"):  # (made in __init__ after the first restart)
-            self.lane_ints[1].fill(-1)  # genotype keys are a phase's: every lane reloads its weights
-            self.lane_ints[4][0] = 0
+        self.lane_ints[1].fill(-1)  # genotype keys are a phase's: every lane reloads its weights
+        self.lane_ints[4][0] = 0
 
     def finish(self):
         none = np.zeros(0, np.int64)

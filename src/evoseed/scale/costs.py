@@ -256,18 +256,27 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     lanes = int(getattr(task.rollout, "lanes", 1))
     B, E = config.adapt.pairs, config.policy.ntrials
 
-    warm = Evaluator(task, seed, NodeStandIn([[0]]), run.noise_mode)  # numba caches loaded outside the timings
-    # the generations' episode starts, drawn CONDITIONS_AHEAD at a time in the training: every evaluator here
-    # shares one draw (so no layout's set-up holds it), and its cost a generation is timed apart
+    conditions: dict = {}  # the episode starts, drawn CONDITIONS_AHEAD generations at a time, shared by all
+
+    def node_evaluator(timed, groups, node=0):
+        """An evaluator that runs every chunk of node ``node`` of ``groups`` through ``timed``, in order (one
+        taker), sharing the episode starts' draw with the others (so no layout's set-up holds it; its cost a
+        generation is timed apart)."""
+        evaluator = Evaluator(timed, seed, NodeStandIn(groups, node), run.noise_mode)
+        evaluator.taker = ChunkTaker(LocalCounter(), 1)
+        evaluator._conditions_ahead = conditions
+        return evaluator
+
+    warm = node_evaluator(task, [[0]])  # numba caches loaded outside the timings
     c0 = time.process_time()
     warm._centroid_conditions(es.state.generation + 1)
     conditions_s = (time.process_time() - c0) / CONDITIONS_AHEAD
-    warm.taker = ChunkTaker(LocalCounter(), 1)
     warm_samples = warm.samples_and_centroid(es)
     warm.generalisation(es.state.centroid, es.state.generation + 1)
     es.noise.weighted_sum(es.state.generation + 1, np.arange(B), es.pair_weights(warm_samples.fitness))
 
     folds = not config.policy.normalize and config.policy.nttrials > 0
+    last_phase = FOLDED if folds else 1  # the generation's last phase: the update follows it
 
     def phases(evaluator):
         """The phases timed in each layout: samples + centroid, the test, and (as the training runs them
@@ -279,9 +288,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     for _ in range(generations):
         generation = es.state.generation + 1
         serial_task = _TimedTask(task)  # one rank's chunks, taken in order: the episodes in item order
-        serial = Evaluator(serial_task, seed, NodeStandIn([[0]]), run.noise_mode)
-        serial._conditions_ahead = warm._conditions_ahead
-        serial.taker = ChunkTaker(LocalCounter(), 1)
+        serial = node_evaluator(serial_task, [[0]])
         samples = serial.samples_and_centroid(es)
         sample_steps.append(np.concatenate([c[4] for c in serial_task.calls]))
         serial_task.calls.clear()
@@ -290,8 +297,8 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
         test_steps.append(np.concatenate([c[4] for c in serial_task.calls]))
         assert (sample_steps[-1].sum(), test_steps[-1].sum()) == (samples.steps, test.steps)
         # the update as the generation loop runs it (the pair weights, the noise sum, tell, the best
-        # generalisation) and choosing what to test, each timed on a copy of the state right after a
-        # folded phase, where the training runs them: their code cold after the kernel's (three to ten
+        # generalisation) and choosing what to test, each timed on a copy of the state right after the
+        # generation's last phase, where the training runs them: their code cold after the kernel's (three to ten
         # times what a loop of calls gives); the least over every layout and attempt
         noise_sum = es.noise.quantized_sum if run.noise_mode == "reduce" else es.noise.weighted_sum
 
@@ -317,11 +324,9 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
             for ranks, per_node in layouts:
                 groups = node_groups(ranks, per_node)
                 for node in range(len(groups)):
-                    evaluator = Evaluator(timed_task, seed, NodeStandIn(groups, node), run.noise_mode)
-                    evaluator._conditions_ahead = warm._conditions_ahead
-                    evaluator.taker = ChunkTaker(LocalCounter(), 1)  # one taker: every chunk of the node, in order
+                    evaluator = node_evaluator(timed_task, groups, node)
                     for phase, chunks in phases(evaluator):
-                        last = phase == phases(evaluator)[-1][0]  # the generation's last phase
+                        last = phase == last_phase
                         copy_of_es = copy.deepcopy(es) if last else None  # for the update after it, made before
                         timed_task.calls.clear()
                         begin = (time.process_time(), time.perf_counter())

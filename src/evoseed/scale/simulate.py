@@ -287,19 +287,20 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
     all_edges = _edges(meta, ranks, network.cores_per_node, phase, what.min_chunk)
     items = int(all_edges[-1][-1])
     secs, nchunks, neps, building, evaluating, measured = [], [], [], 0.0, 0.0, 0
+    # the schedule alone: no set-up (the take and the feed stay: they order the ranks' race for chunks)
+    setup = 0.0 if what.schedule_only else table.setup[phase]
+    stream_s = 0.0 if what.schedule_only else table.stream_s
     for node, group in enumerate(groups):
         edges = all_edges[node]
         gap_s, eval_s, hits = table.chunk_seconds(generation, ranks, per_node, node, phase, edges,
                                                   what.fitted_only or what.streaming, gaps_only=what.streaming)
         take_s = network.take_s if ranks > 1 else 0.0
-        setup, stream_s, streamed = table.setup[phase], table.stream_s, table.streamed
         if what.schedule_only:  # of each chunk's gap only its pairs' building
             B, E = meta["pairs"], meta["ntrials"]
             gap_s = np.array([table.fitted.pair * (pairs_built(int(lo), int(hi), E, B) if phase != 1 else 0)
                               for lo, hi in zip(edges[:-1], edges[1:])])
-            setup, stream_s = 0.0, 0.0  # the take and the feed stay: they order the ranks' race for chunks
         if what.streaming:
-            s = stream_node(edges, gap_s, table.steps(generation, phase), streamed, len(group), take_s,
+            s = stream_node(edges, gap_s, table.steps(generation, phase), table.streamed, len(group), take_s,
                             setup + stream_s)
         else:
             s = schedule_node(edges, gap_s, eval_s, len(group), take_s, setup)
@@ -312,9 +313,9 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
     total_chunks = sum(len(e) - 1 for e in all_edges)
     values = values_sent_per_rank([total_chunks], [items], ranks)
     gather = network.allgatherv(ranks, 8.0) + network.allgatherv(ranks, 8.0 * values) if ranks > 1 else 0.0
-    setup, tail = table.setup[phase], table.tail_seconds(phase, total_chunks, ranks)
+    tail = table.tail_seconds(phase, total_chunks, ranks)
     if what.schedule_only:
-        setup, gather, tail = 0.0, 0.0, 0.0
+        gather, tail = 0.0, 0.0
     return PhaseResult(np.concatenate(secs), np.concatenate(nchunks), np.concatenate(neps), building, evaluating,
                        setup, gather, tail, measured / max(1, total_chunks))
 
