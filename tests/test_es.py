@@ -12,12 +12,12 @@ from hypothesis import strategies as st
 
 import evoseed.es.openai_es as openai_es_module
 from evoseed.es import ESState, OpenAIES
-from evoseed.es.adam import adam_step, adam_step_compiled
+from evoseed.es.adam import adam_step, es_step_compiled
 from evoseed.es.noise import PerturbationSource, perturbation
 from evoseed.keys import EPISODES, GENERALISATION, NOISE, keyed_rng
-from evoseed.es.openai_es import INITIAL_BEST
+from evoseed.es.openai_es import INITIAL_BEST, WEIGHT_DECAY
 from evoseed.es.reference import reference_generation
-from evoseed.es.shaping import centered_ranks, pair_weights, ranked_pair_weights
+from evoseed.es.shaping import centered_ranks, pair_weights, ranked_pair_weights, same_values
 
 
 def sphere_fitness(x_n: np.ndarray) -> float:
@@ -218,17 +218,22 @@ def test_compiled_pair_weights_equal_the_readable_ranks(values):
     assert bad == int((~np.isfinite(fitness)).sum())
 
 
-def test_compiled_adam_step_equals_the_readable_one():
+def test_compiled_es_step_equals_the_readable_one():
+    """g = sum / 2B, d = -g (+ 0.005 c with weight decay), Adam, c + delta: the compiled pass gives the
+    readable numpy steps' doubles, step after step."""
     rng = np.random.default_rng(5)
-    m, v = np.zeros(541), np.zeros(541)
-    for t in range(1, 60):
-        d = rng.normal(size=541) * 10.0 ** rng.integers(-6, 3, 541)
-        expected = adam_step(m, v, t, d, 0.01)
-        got = adam_step_compiled(m, v, t, d, 0.01)
-        assert all(a.tobytes() == b.tobytes() for a, b in zip(expected, got))
-        _, m, v = expected
+    for decay in (0.0, WEIGHT_DECAY):
+        c, m, v = rng.normal(size=541), np.zeros(541), np.zeros(541)
+        for t in range(1, 60):
+            noise_sum = rng.normal(size=541) * 10.0 ** rng.integers(-6, 3, 541)
+            g = noise_sum / 500
+            d = -g + decay * c if decay else -g
+            delta, m_expected, v_expected = adam_step(m, v, t, d, 0.01)
+            got = es_step_compiled(c, m, v, t, noise_sum, 500, decay, 0.01)
+            assert [a.tobytes() for a in got] == [(c + delta).tobytes(), m_expected.tobytes(), v_expected.tobytes()]
+            c, m, v = got
     with pytest.raises(ValueError):
-        adam_step_compiled(m, v, 0, d, 0.01)
+        es_step_compiled(c, m, v, 0, noise_sum, 500, 0.0, 0.01)
 
 
 # -- Adam ------------------------------------------------------------------------------------
@@ -395,3 +400,17 @@ def test_infinite_fitness_is_worst_too():
     assert info["nan_count"] == 2
     assert es.state.best_fitness == 2.0
     np.testing.assert_array_equal(np.argsort(info["utilities"], kind="stable")[:2], [0, 2])
+
+
+def test_the_ranking_is_reused_only_for_equal_fitness_values():
+    """OpenAI-ES ranks a generation's fitness once for its three callers: equal values (NaN too) give the
+    kept ranking, any changed value a new one, so an array changed in place is never ranked stale."""
+    es = OpenAIES(np.zeros(4), pairs=3, seed=2)
+    f = np.array([1.0, np.nan, 3.0, 0.5, 2.0, -1.0])
+    first = es.pair_weights(f)
+    assert es.pair_weights(f.copy()) is first  # same values: the kept ranking
+    f[0] = 4.0  # changed in place
+    again = es.pair_weights(f)
+    assert again is not first and again.tobytes() == ranked_pair_weights(f)[0].tobytes()
+    assert same_values(np.array([np.nan, 1.0]), np.array([np.nan, 1.0]))
+    assert not same_values(np.array([np.nan, 1.0]), np.array([1.0, 1.0])) and not same_values(np.zeros(2), np.zeros(3))

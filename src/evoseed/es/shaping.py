@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-__all__ = ["centered_ranks", "pair_weights", "ranked_pair_weights"]
+__all__ = ["centered_ranks", "pair_weights", "ranked_pair_weights", "same_values"]
 
 
 def centered_ranks(fitness: ArrayLike) -> np.ndarray:
@@ -73,3 +73,15 @@ def ranked_pair_weights(fitness_p: np.ndarray):
     for b in range(npop // 2):
         w_b[b] = u_p[2 * b] - u_p[2 * b + 1]
     return w_b, u_p, order_p[npop - 1], first_best, bad
+
+
+@njit(cache=True)
+def same_values(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two float64 vectors hold the same values (NaN equal to NaN): what a pure function of
+    a fitness vector may be reused for."""
+    if a.shape != b.shape:
+        return False
+    for i in range(a.shape[0]):
+        if a[i] != b[i] and not (np.isnan(a[i]) and np.isnan(b[i])):
+            return False
+    return True

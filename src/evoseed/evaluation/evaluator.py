@@ -26,6 +26,7 @@ in item order, so the statistics are the same on every rank for any number of ra
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass
 
@@ -162,12 +163,17 @@ class Evaluator:
     def warm_up(self, es) -> float:
         """Load (or compile) the compiled functions a generation calls, before the first one, so that
         the generations' timings hold no start-up; returns the seconds it took. Nothing here changes
-        a state: candidates go to the scratch buffer, the kernel runs no episode."""
+        a state: candidates go to the scratch buffer, the update runs on a copy of ``es``, the kernel
+        runs no episode."""
         started = time.perf_counter()
         no_pairs = np.zeros(0, dtype=np.int64)
         es.candidates([0], out=self._buffer[:2])
         noise_sum = es.noise.quantized_sum if self.noise_mode == "reduce" else es.noise.weighted_sum
         noise_sum(1, no_pairs, np.zeros(0))  # the update's, in this mode
+        scratch, fitness = copy.deepcopy(es), np.zeros(es.popsize)  # the rest of the update, on a copy
+        scratch.generalisation_candidate(fitness, 0.0)
+        reduced = scratch.pair_weights(fitness) is not None and self.noise_mode == "reduce"
+        scratch.tell(fitness, centroid_fitness=0.0, noise_sum=np.zeros(self.task.nparams) if reduced else None)
         self.task.items(self._buffer[:1], self.test_conditions, no_pairs, no_pairs,
                         np.zeros(0, dtype=np.bool_) if self.normalize else None)
         return time.perf_counter() - started
