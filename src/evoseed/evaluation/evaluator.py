@@ -85,6 +85,25 @@ def values_sent_per_generation(config, nparams: int, ranks: int) -> float:
     return values_sent_per_rank([p.count(0) for p in phases], [p.items for p in phases], ranks)
 
 
+@dataclass(frozen=True)
+class SamplePlan:
+    """Sample items [lo, hi) as the stream takes them: candidate pairs ``pairs`` built into buffer rows
+    0 .. rows - 1 (pair b's two rows in order), then the centroid's row if ``centroid``; genotypes
+    first .. last; each item's buffer row, episode start row (of the table :meth:`Evaluator._conditions`
+    gives) and genotype key; ``owned``: the pairs whose noise this chunk sums in the reduce mode
+    (those whose first item it holds)."""
+
+    pairs: np.ndarray
+    owned: np.ndarray
+    rows: int
+    centroid: bool
+    first: int
+    last: int
+    item_row: np.ndarray
+    item_condition: np.ndarray
+    item_key: np.ndarray
+
+
 @dataclass
 class SampleResults:
     fitness: np.ndarray  # (2B,), candidate order [+eps_0, -eps_0, +eps_1, ...]
@@ -130,6 +149,7 @@ class Evaluator:
         self.stats_width = 2 * task.ninputs + 1
         self._streams: dict[int, object] = {}  # phase size -> its stream, reused (:meth:`_stream`)
         self._conditions_ahead: dict[int, np.ndarray] = {}  # generation -> its episode starts
+        self._plans: dict[tuple[int, int], SamplePlan] = {}  # sample chunk [lo, hi) -> :meth:`_sample_plan`
 
     def _stream(self, items: int, collect: np.ndarray | None = None):
         """The task's stream (:class:`evoseed.rollouts.ItemStream`) of a phase of ``items`` items: made
@@ -180,36 +200,51 @@ class Evaluator:
 
     # -- the sample phase -------------------------------------------------------------------------
 
-    def _conditions(self, generation: int, first: int, last: int, centroid_conditions: np.ndarray):
-        """(table, row of each genotype's first episode) of genotypes first..last (2B: the centroid)."""
+    def _conditions(self, generation: int, first: int, last: int, centroid_conditions: np.ndarray) -> np.ndarray:
+        """The episode starts of genotypes first..last (2B: the centroid), one genotype's E after
+        another's (``sameenvcond = 1``: the centroid's E, which every genotype meets)."""
         E, B = self.ntrials, self.pairs
         if self.same_conditions:
-            return centroid_conditions, None
+            return centroid_conditions
         return np.concatenate([
             self.task.episode_conditions(self.seed, keys.EPISODES, generation, c // 2, c % 2, episodes=E)
-            if c < 2 * B else centroid_conditions for c in range(first, last + 1)]), first
+            if c < 2 * B else centroid_conditions for c in range(first, last + 1)])
+
+    def _sample_plan(self, lo: int, hi: int) -> SamplePlan:
+        """What feeding sample items [lo, hi) takes besides the generation's candidates: the same every
+        generation, so made once per chunk (its dozen numpy calls cost about 15 us a chunk, cold
+        after the kernel, on every rank)."""
+        plan = self._plans.get((lo, hi))
+        if plan is None:
+            E, B = self.ntrials, self.pairs
+            genotype, episode = self._genotype[lo:hi], self._episode[lo:hi]
+            first, last = int(genotype[0]), int(genotype[-1])
+            pairs = np.arange(first // 2, min(last, 2 * B - 1) // 2 + 1) if first < 2 * B else np.arange(0)
+            rows = 2 * len(pairs)
+            plan = self._plans[(lo, hi)] = SamplePlan(
+                pairs=pairs, owned=np.arange(-(-lo // (2 * E)), min(B, (hi - 1) // (2 * E) + 1)),
+                rows=rows, centroid=last == 2 * B, first=first, last=last,
+                item_row=np.where(genotype < 2 * B, genotype - 2 * (first // 2), rows),
+                item_condition=episode if self.same_conditions else (genotype - first) * E + episode,
+                item_key=genotype)
+        return plan
 
     def _feed_samples(self, stream, es, generation: int, centroid_conditions: np.ndarray, lo: int, hi: int,
                       first_item: int = 0) -> float:
         """Build the candidates of sample items [lo, hi) and feed them to ``stream`` (as its items
         first_item + lo ..); returns the seconds spent building."""
         started = time.perf_counter()
-        E, B = self.ntrials, self.pairs
+        plan = self._sample_plan(lo, hi)
         if self.noise_mode == "reduce":
-            self._owned_pairs.append(np.arange(-(-lo // (2 * E)), min(B, (hi - 1) // (2 * E) + 1)))
-        genotype, episode = self._genotype[lo:hi], self._episode[lo:hi]
-        first, last = int(genotype[0]), int(genotype[-1])
-        pairs = np.arange(first // 2, min(last, 2 * B - 1) // 2 + 1) if first < 2 * B else np.arange(0)
-        rows = 2 * len(pairs)
-        params = es.candidates(pairs, out=self._buffer[:rows]) if rows else self._buffer[:0]
-        if last == 2 * B:  # the centroid, after the candidates
+            self._owned_pairs.append(plan.owned)
+        rows = plan.rows
+        params = es.candidates(plan.pairs, out=self._buffer[:rows]) if rows else self._buffer[:0]
+        if plan.centroid:  # the centroid, after the candidates
             params = self._buffer[:rows + 1]
             params[rows] = es.state.centroid
-        item_row = np.where(genotype < 2 * B, genotype - 2 * (first // 2), rows)
-        table, offset = self._conditions(generation, first, last, centroid_conditions)
-        item_condition = episode if offset is None else (genotype - offset) * E + episode
+        table = self._conditions(generation, plan.first, plan.last, centroid_conditions)
         built = time.perf_counter() - started
-        stream.feed(first_item + lo, params, table, item_row, item_condition, item_key=genotype)
+        stream.feed(first_item + lo, params, table, plan.item_row, plan.item_condition, item_key=plan.item_key)
         return built
 
     def _feed_test(self, stream, params: np.ndarray, lo: int, hi: int, first_item: int = 0) -> float:

@@ -104,10 +104,8 @@ class DoublePoleRollout(Rollout):
         item_state = np.ascontiguousarray(item_state, dtype=np.int64)
         assert params_kn.ndim == 2 and params_kn.shape[1] == self.nparams, (params_kn.shape, self.nparams)
         assert states_s6.ndim == 2 and states_s6.shape[1] == 6, states_s6.shape
-        assert item_genotype.shape == item_state.shape
-        if item_genotype.size:
-            assert 0 <= item_genotype.min() and item_genotype.max() < params_kn.shape[0]
-            assert 0 <= item_state.min() and item_state.max() < states_s6.shape[0]
+        assert item_genotype.shape == item_state.shape and item_genotype.ndim == 1
+        assert _rows_within(item_genotype, params_kn.shape[0], item_state, states_s6.shape[0])
         return params_kn, states_s6, item_genotype, item_state
 
     def items(self, params_kn: np.ndarray, states_s6: np.ndarray, item_genotype: np.ndarray,
@@ -127,3 +125,14 @@ class DoublePoleRollout(Rollout):
         rollout_items(self.constants, self.obs_index, self.obs_scale, self.spec, params_kn, states_s6,
                       item_genotype, item_state, collect, self.max_steps, self._packed, normalization(self.network),
                       action_constants(self.network), returns, steps, stats)
+
+
+@njit(cache=True)
+def _rows_within(item_genotype, genotypes, item_state, states):
+    """Whether every item's genotype row is in [0, genotypes) and start state row in [0, states): the
+    kernels index without bounds checks. One compiled pass (four numpy reductions cost about 6 us a
+    chunk, cold after the kernel)."""
+    for i in range(item_genotype.shape[0]):
+        if not (0 <= item_genotype[i] < genotypes and 0 <= item_state[i] < states):
+            return False
+    return True
