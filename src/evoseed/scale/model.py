@@ -29,7 +29,7 @@ import numpy as np
 from evoseed.errors import EvoseedError
 from evoseed.scale import costs as costs_mod
 from evoseed.scale.network import Network
-from evoseed.scale.simulate import CostTable, GenerationResult, WhatIf, simulate_generation
+from evoseed.scale.simulate import CostTable, GenerationResult, WhatIf, folds_test, simulate_generation
 
 RANKS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
 #: the committed measurement of configs/ErDpole.ini (docs/scaling.md says how it was made)
@@ -96,7 +96,8 @@ def predict(costs: dict, ranks=RANKS, cores_per_node=(64, 32), clock: str = "cpu
             "network": Network().describe(), "rows": rows, "meta": costs["meta"]}
 
 
-#: the code as it was and as it is, then a change to it the model tries
+#: the code as it was and as it is, then a change to it the model tries (a config whose test runs with the next
+#: samples, ``normalize = 0``)
 WHAT_IFS = (
     ("each chunk alone, lanes drained, test apart", WhatIf(streaming=False, fitted_only=True, fold_test=False)),
     ("lanes run on across chunks, test apart", WhatIf(fold_test=False)),
@@ -104,14 +105,22 @@ WHAT_IFS = (
     ("+ chunks of at least 16 episodes", WhatIf(fold_test=True, min_chunk=16)),
     ("the schedule alone: no fixed cost", WhatIf(fold_test=True, schedule_only=True)),
 )
+#: the same for a config whose test is a phase of its own (``normalize = 1``: the next samples need its statistics)
+WHAT_IFS_TEST_APART = (
+    ("each chunk alone, lanes drained", WhatIf(streaming=False, fitted_only=True)),
+    ("lanes run on across chunks: the code as it is", WhatIf()),
+    ("+ chunks of at least 16 episodes", WhatIf(min_chunk=16)),
+    ("the schedule alone: no fixed cost", WhatIf(schedule_only=True)),
+)
 WHAT_IF_RANKS = (4, 16, 64, 256, 1024)
 
 
 def what_ifs(costs: dict, clock: str = "cpu") -> list[dict]:
-    """Efficiency at :data:`WHAT_IF_RANKS` (nodes of 64) under each of :data:`WHAT_IFS`."""
+    """Efficiency at :data:`WHAT_IF_RANKS` (nodes of 64) under each of :data:`WHAT_IFS` (or
+    :data:`WHAT_IFS_TEST_APART`, as the measured config runs its test)."""
     table = CostTable(costs, clock)
     rows = []
-    for name, what in WHAT_IFS:
+    for name, what in WHAT_IFS if folds_test(costs["meta"]) else WHAT_IFS_TEST_APART:
         result = predict(costs, ranks=(1,) + WHAT_IF_RANKS, cores_per_node=(64,), clock=clock, what=what, table=table)
         rows.append({"what": name, "efficiency": {r["ranks"]: r["efficiency"] for r in result["rows"] if r["ranks"] > 1},
                      "limit": {r["ranks"]: r["limit"] for r in result["rows"] if r["ranks"] > 1}})
