@@ -13,7 +13,7 @@ from evoseed.cli import main
 from evoseed.evaluation.schedule import guided_chunks, node_ranges
 from evoseed.scale import costs as costs_mod
 from evoseed.scale.costs import CHUNK_COLUMNS, TAIL_COLUMNS, ChunkCost, lane_iterations, pairs_built
-from evoseed.scale.model import losses, predict
+from evoseed.scale.model import WHAT_IF_RANKS, losses, predict, what_ifs
 from evoseed.scale.network import INFINIBAND_HDR, SHARED_MEMORY, Link, Network, flat_allgather
 from evoseed.scale.simulate import (CHECKPOINT_S, CostTable, WhatIf, phase_edges, schedule_node, simulate_generation,
                                     stream_node)
@@ -200,6 +200,19 @@ def test_predict_names_a_limit():
     assert rows[1024]["lost_ms"]["fewer episodes than ranks"] > 0
 
 
+@pytest.mark.parametrize("folds", [False, True])
+def test_the_what_if_called_the_code_as_it_is_is_the_prediction(folds):
+    """The what-if rows name the code as it runs the measured config (its test with the next samples, or a
+    phase of its own with ``normalize = 1``): that row is the table's own prediction."""
+    costs = synthetic_costs(pairs=20, ntrials=2, nttrials=6)
+    costs["meta"]["folds_test"] = folds
+    rows = {r["what"]: r["efficiency"] for r in what_ifs(costs)}
+    (code,) = [name for name in rows if name.endswith("the code as it is")]
+    plain = predict(costs, ranks=(1,) + WHAT_IF_RANKS, cores_per_node=(64,))
+    assert rows[code] == {r["ranks"]: r["efficiency"] for r in plain["rows"] if r["ranks"] > 1}
+    assert ("test with the next samples" in code) == folds
+
+
 def test_costs_round_trip(tmp_path):
     costs = synthetic_costs()
     path = tmp_path / "c.npz"
@@ -251,27 +264,38 @@ def test_cli_config_must_fit_the_costs(capsys):
     assert err.count("\n") == 1 and "measure this config with --measure" in err
 
 
-def test_measure_times_a_real_generation_of_a_small_run(tmp_path):
+@pytest.mark.parametrize("normalize", [0, 1])
+def test_measure_times_a_real_generation_of_a_small_run(tmp_path, normalize):
     """``bench scale --measure`` end to end on a small run: every layout's chunks and tails, the folded
-    phase's first chunk (its set-up), the update timed after the phase (its noise sum a part of it),
-    the checkpoint and the episode starts' draw; the simulator reads what it wrote."""
+    phase's first chunk (its set-up; ``normalize = 0``), the update timed after the phase (its noise sum a
+    part of it), the checkpoint and the episode starts' draw; the simulator reads what it wrote. The
+    measured generations' episodes are the run's own: their steps are those a longer run logs for them
+    (``normalize = 1`` too, with the normalisation the run had there)."""
+    import csv
+
     from evoseed.train import train
 
     ini = tmp_path / "small.ini"
     ini.write_text("[ADAPT]\nenvironment = ErDpole\nsampleSize = 6\nsameenvcond = 1\n"
-                   "[POLICY]\nntrials = 3\nnttrials = 4\nmaxsteps = 40\nnhiddens = 3\narchitecture = 3\n")
+                   "[POLICY]\nntrials = 3\nnttrials = 4\nmaxsteps = 40\nnhiddens = 3\narchitecture = 3\n"
+                   f"normalize = {normalize}\n")
     train(str(ini), outdir=str(tmp_path / "run"), quiet=True, max_generations=2, out=lambda *a: None)
-    costs = costs_mod.measure(str(tmp_path / "run"), generations=1, layouts=((1, 1), (2, 2), (4, 2)), repeats=1)
+    train(str(ini), outdir=str(tmp_path / "longer"), quiet=True, max_generations=4, out=lambda *a: None)
+    costs = costs_mod.measure(str(tmp_path / "run"), generations=2, layouts=((1, 1), (2, 2), (4, 2)), repeats=1)
     meta = costs["meta"]
-    assert meta["generations"] == [3] and meta["folds_test"] and meta["checkpoint_s"] > 0 and meta["conditions_s"] > 0
-    assert costs["sample_steps"].shape == (1, 39) and costs["test_steps"].shape == (1, 4)
+    assert meta["generations"] == [3, 4] and meta["folds_test"] == (not normalize)
+    assert meta["checkpoint_s"] > 0 and meta["conditions_s"] > 0
+    assert costs["sample_steps"].shape == (2, 39) and costs["test_steps"].shape == (2, 4)
+    steps = [0] + [int(r["steps"]) for r in csv.DictReader(open(tmp_path / "longer" / "S1.csv"))]
+    assert (costs["sample_steps"].sum(axis=1) + costs["test_steps"].sum(axis=1)).tolist() == np.diff(steps)[2:4].tolist()
     col = {name: costs["chunks"][:, i] for i, name in enumerate(CHUNK_COLUMNS)}
     folded = col["phase"] == costs_mod.FOLDED
-    assert folded.any() and (col["chunk"][folded] == 0).all()  # of the folded phase only its first chunk
+    assert folded.any() != bool(normalize) and (col["chunk"][folded] == 0).all()  # of the folded phase its first chunk
     tails = {name: costs["tails"][:, i] for i, name in enumerate(TAIL_COLUMNS)}
-    assert set(tails["phase"]) == {0, 1, costs_mod.FOLDED} and len(tails["phase"]) == 3 * (1 + 1 + 2)
+    phases = {0, 1} if normalize else {0, 1, costs_mod.FOLDED}
+    assert set(tails["phase"]) == phases and len(tails["phase"]) == 2 * len(phases) * (1 + 1 + 2)
     generation, cpu, wall, noise, choose = costs["updates"][0]
     assert generation == 3 and 0 < noise < cpu < wall + 1e-3 and choose > 0
     table = CostTable(costs)
     assert simulate_generation(table, 3, 1, Network()).seconds > 0
-    assert table.setup[costs_mod.FOLDED] >= meta["conditions_s"]
+    assert table.setup[0] >= meta["conditions_s"]

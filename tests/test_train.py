@@ -253,3 +253,21 @@ def test_the_log_array_holds_every_record_as_its_row():
         resumed.append(r)
     np.testing.assert_array_equal(resumed.rows, [r.log_row() for r in records])
     assert [GenerationRecord.from_log_row(row) for row in resumed.rows] == records
+
+
+def test_normalised_run_is_the_same_on_the_lanes_and_the_scalar_kernel(tmp_path, monkeypatch):
+    """``normalize = 1`` on the double pole: each generation normalises with the statistics of the ones
+    before; the lane kernel, whose streams the evaluator keeps from one generation to the next, must use
+    each generation's (mean, std) as the scalar kernel does, which reads them at every call."""
+    config = tmp_path / "norm.ini"
+    config.write_text(SMALL.format(maxmsteps=1, pairs=20, same=1, wdecay=0, mode="reduce", split="auto")
+                      .replace("[POLICY]\n", "[POLICY]\nnormalize = 1\n"))
+    folders = {}
+    for kernel in ("lanes", "scalar"):
+        monkeypatch.setenv("EVOSEED_KERNEL", kernel)
+        folders[kernel] = tmp_path / kernel
+        train(str(config), outdir=str(folders[kernel]), quiet=True, max_generations=8, out=lambda *a: None)
+    for name in FILES:
+        assert filecmp.cmp(folders["lanes"] / name.format(s=1), folders["scalar"] / name.format(s=1), shallow=False), name
+    stats = np.load(folders["lanes"] / "checkpointS1.npz")["obs_stats"]
+    assert stats[-1] > 1  # observations were collected: the later generations normalised with them

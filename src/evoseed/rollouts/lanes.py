@@ -192,7 +192,6 @@ class LaneStream(ItemStream):
         self.net_state = net_state
         self.lane_ints = (np.zeros(lanes, np.int64), np.full(lanes, -1, np.int64), np.zeros(lanes, np.int64),
                           np.zeros(lanes, np.int64), np.zeros(1, np.int64))
-        self._norm = normalization(kernel.network)
         spec = kernel.spec
         self._run = _rollout_for_shape(int(spec[S_INPUTS]), int(spec[S_HIDDENS]), int(spec[S_OUTPUTS]))
         super().__init__(kernel, items, item_collect)  # after the lanes' buffers: it restarts them
@@ -215,6 +214,7 @@ class LaneStream(ItemStream):
         super().restart(item_collect)
         self.lane_ints[1].fill(-1)  # genotype keys are a phase's: every lane reloads its weights
         self.lane_ints[4][0] = 0
+        self._norm = normalization(self.kernel.network)  # normalize = 1: this generation's (mean, std)
 
     def finish(self):
         none = np.zeros(0, np.int64)

@@ -287,6 +287,8 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     chunk_rows, tails, sample_steps, test_steps, updates, done = [], [], [], [], [], []
     for _ in range(generations):
         generation = es.state.generation + 1
+        if run.obs_stats is not None:  # normalize = 1: the generation's normalisation, as Run.generation sets it
+            task.network.set_normalization(*run.obs_stats.mean_std())
         serial_task = _TimedTask(task)  # one rank's chunks, taken in order: the episodes in item order
         serial = node_evaluator(serial_task, [[0]])
         samples = serial.samples_and_centroid(es)
@@ -296,6 +298,9 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
         test = serial.generalisation(x_gen, generation)
         test_steps.append(np.concatenate([c[4] for c in serial_task.calls]))
         assert (sample_steps[-1].sum(), test_steps[-1].sum()) == (samples.steps, test.steps)
+        if run.obs_stats is not None:  # the next generation's normalisation (the timed runs below keep this one's)
+            run.obs_stats.add(samples.stats)
+            run.obs_stats.add(test.stats)
         # the update as the generation loop runs it (the pair weights, the noise sum, tell, the best
         # generalisation) and choosing what to test, each timed on a copy of the state right after the
         # generation's last phase, where the training runs them: their code cold after the kernel's (three to ten
