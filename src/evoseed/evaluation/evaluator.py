@@ -192,8 +192,8 @@ class Evaluator:
         noise_sum(1, no_pairs, np.zeros(0))  # the update's, in this mode
         scratch, fitness = copy.deepcopy(es), np.zeros(es.popsize)  # the rest of the update, on a copy
         scratch.generalisation_candidate(fitness, 0.0)
-        reduced = scratch.pair_weights(fitness) is not None and self.noise_mode == "reduce"
-        scratch.tell(fitness, centroid_fitness=0.0, noise_sum=np.zeros(self.task.nparams) if reduced else None)
+        summed = scratch.pair_weights(fitness) is not None  # OpenAI-ES: its noise sum given (warmed above)
+        scratch.tell(fitness, centroid_fitness=0.0, noise_sum=np.zeros(self.task.nparams) if summed else None)
         self.task.items(self._buffer[:1], self.test_conditions, no_pairs, no_pairs,
                         np.zeros(0, dtype=np.bool_) if self.normalize else None)
         return time.perf_counter() - started
