@@ -179,7 +179,7 @@ class OpenAIES(BestSoFar):
         self.state = ESState.initial(centroid)
         #: the run's perturbations (:class:`evoseed.es.noise.PerturbationSource`)
         self.noise = PerturbationSource(self.seed, self.nparams)
-        self._ranking = (np.zeros(0), None)  # the last fitness vector ranked, and its ranking (:meth:`_ranked`)
+        self._ranking = (np.zeros(0), None)  # the last fitness vector ranked and its ranking (:meth:`_ranked`)
 
     @property
     def popsize(self) -> int:
@@ -226,7 +226,7 @@ class OpenAIES(BestSoFar):
         about 20 us each, cold after the kernel): a pure function of the values, kept with a copy of
         them and given again for equal values."""
         seen, ranking = self._ranking
-        if ranking is None or not same_values(seen, fitness_p):
+        if not same_values(seen, fitness_p):  # (none kept yet: no values, never the same)
             ranking = ranked_pair_weights(fitness_p)
             self._ranking = (fitness_p.copy(), ranking)
         return ranking

@@ -202,7 +202,6 @@ class CostTable:
         (none with ``fitted_only``: every chunk from the fitted chunk cost; ``gaps_only``: the episode
         seconds left 0, for the streaming schedule, which costs the episodes lane by lane)."""
         steps = self.steps(generation, phase)
-        B, E = self.meta["pairs"], self.meta["ntrials"]
         gaps, evals, measured = np.zeros(len(edges) - 1), np.zeros(len(edges) - 1), 0
         for j in range(len(edges) - 1):
             lo, hi = int(edges[j]), int(edges[j + 1])
@@ -212,9 +211,13 @@ class CostTable:
                 evals[j] = hit[3]
                 measured += 1
             else:
-                gaps[j] = self.fitted.build(pairs_built(lo, hi, E, B) if phase != 1 else 0)
+                gaps[j] = self.fitted.build(self.pairs(phase, lo, hi))
                 evals[j] = 0.0 if gaps_only else self.fitted.evaluate(steps[lo:hi])
         return np.maximum(gaps, 0.0), evals, measured
+
+    def pairs(self, phase: int, lo: int, hi: int) -> int:
+        """Candidate pairs a chunk of items [lo, hi) of ``phase`` builds (the test builds none)."""
+        return 0 if phase == 1 else pairs_built(lo, hi, self.meta["ntrials"], self.meta["pairs"])
 
     def tail_seconds(self, phase: int, chunks: int, ranks: int) -> float:
         t0, per_chunk, per_rank = self.tail[phase]
@@ -296,8 +299,7 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
                                                   what.fitted_only or what.streaming, gaps_only=what.streaming)
         take_s = network.take_s if ranks > 1 else 0.0
         if what.schedule_only:  # of each chunk's gap only its pairs' building
-            B, E = meta["pairs"], meta["ntrials"]
-            gap_s = np.array([table.fitted.pair * (pairs_built(int(lo), int(hi), E, B) if phase != 1 else 0)
+            gap_s = np.array([table.fitted.pair * table.pairs(phase, int(lo), int(hi))
                               for lo, hi in zip(edges[:-1], edges[1:])])
         if what.streaming:
             s = stream_node(edges, gap_s, table.steps(generation, phase), table.streamed, len(group), take_s,
