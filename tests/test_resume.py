@@ -186,6 +186,22 @@ def test_periodic_checkpoint_resumes_after_a_crash(tmp_path, uninterrupted):
     outputs_equal(out, reference)
 
 
+@pytest.mark.parametrize("workers", [1, 2])
+def test_failure_before_the_phase_that_writes_the_checkpoint_keeps_it(tmp_path, uninterrupted, workers):
+    """Rank 0 writes generation 10's checkpoint in generation 11's phase (while the other ranks take its
+    chunks); a failure at the start of generation 11, before that phase, still leaves it (written on the
+    way out), and the run resumes from it to the uninterrupted run's files."""
+    config, reference = uninterrupted
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "evoseed", "train", "-f", str(config), "-d", str(out), "--maxmsteps",
+                           str(BUDGET), "-q", "-w", str(workers)], capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, EVOSEED_FAULT="0:11:raise"))
+    assert proc.returncode != 0 and "injected fault" in proc.stderr
+    assert load_checkpoint(out / "checkpointS1.npz")[0]["generation"] == 10
+    assert run("train", "--resume", out, "-q").returncode == 0
+    outputs_equal(out, reference)
+
+
 def test_killed_rank_ends_the_job_within_30_seconds(tmp_path):
     config = small_config(tmp_path)
     out = tmp_path / "out"

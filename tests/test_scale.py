@@ -102,8 +102,11 @@ def test_one_rank_is_the_sum_of_the_costs():
                  for a, b in zip(edges[:-1], edges[1:]))
     tests = len(phase_edges(meta, 1, 64, 1)[0]) - 1
     items = (2 * 5 + 1) * 4 + 6
-    assert sim.seconds == pytest.approx(items * 1e-3 + builds + tests * 1e-4 + 2e-3 + CHECKPOINT_S / 10)
+    assert sim.seconds == pytest.approx(items * 1e-3 + builds + tests * 1e-4 + 2e-3)
     assert sim.idle_share == 0.0
+    # rank 0's checkpoint at the start of the first phase: on one rank, all of it
+    written = simulate_generation(table, 7, 1, Network(), checkpoint=True)
+    assert written.seconds == pytest.approx(sim.seconds + CHECKPOINT_S)
     # the test run with the next samples: one phase of all the items, its chunks cut across both
     folded = simulate_generation(table, 7, 1, Network(), WhatIf(fold_test=True))
     edges = phase_edges(meta, 1, 64, 2)[0]
@@ -111,7 +114,7 @@ def test_one_rank_is_the_sum_of_the_costs():
     builds = sum(1e-4 + 5e-5 * pairs_built(int(a), int(b), meta["ntrials"], meta["pairs"])
                  for a, b in zip(edges[:-1], edges[1:]))
     assert len(folded.phases) == 1
-    assert folded.seconds == pytest.approx(items * 1e-3 + builds + 2e-3 + CHECKPOINT_S / 10)
+    assert folded.seconds == pytest.approx(items * 1e-3 + builds + 2e-3)
     # the schedule alone: the episodes and the pairs' building (the noise sum, here the whole update, divides)
     alone = simulate_generation(table, 7, 1, Network(), WhatIf(fold_test=True, schedule_only=True))
     pairs_only = sum(5e-5 * pairs_built(int(a), int(b), meta["ntrials"], meta["pairs"])
@@ -133,6 +136,24 @@ def test_equal_costs_on_p_ranks():
         extra = sim.seconds - (ideal / P + sim.update + gathers + sim.other)
         assert -1e-12 <= extra <= 2 * 1e-3 + 1e-12  # within one episode per phase
         assert sum(losses(sim, one).values()) == pytest.approx(P * sim.seconds - one.seconds)
+
+
+def test_a_checkpoint_before_the_first_chunk_is_shared_out_by_the_node():
+    """Rank 0 writes the checkpoint before it takes a chunk; the node's other ranks take its share meanwhile:
+    on P ranks of equal episodes the generation is longer by the checkpoint over P, within an episode, not by
+    the whole checkpoint (what all ranks waiting for it at the next collective would cost)."""
+    costs = synthetic_costs(pairs=250, ntrials=10, nttrials=500)
+    table = CostTable(costs)
+    network = Network(cores_per_node=64)
+    checkpoint_s, episode_s = 5e-3, 1e-3
+    one = simulate_generation(table, 7, 1, network, checkpoint_s=checkpoint_s, checkpoint=True)
+    for P in (2, 16, 64):
+        plain = simulate_generation(table, 7, P, network, checkpoint_s=checkpoint_s)
+        written = simulate_generation(table, 7, P, network, checkpoint_s=checkpoint_s, checkpoint=True)
+        assert written.late == checkpoint_s and plain.late == 0.0
+        longer = written.seconds - plain.seconds
+        assert checkpoint_s / P - episode_s <= longer <= checkpoint_s / P + episode_s
+        assert sum(losses(written, one).values()) == pytest.approx(P * written.seconds - one.seconds)
 
 
 def test_chunk_edges_are_the_schedules():

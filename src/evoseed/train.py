@@ -81,11 +81,19 @@ class Run:
     # -- checkpoints -----------------------------------------------------------------------------
 
     def checkpoint(self, runtime: float, finished: bool = False) -> None:
-        extra = {f"norm_{k}": v for k, v in self.norms.items()}
+        self._checkpoint_of_now(runtime, finished)()
+
+    def _checkpoint_of_now(self, runtime: float, finished: bool = False):
+        """A function that writes the checkpoint of the run as it stands now, whenever it is called: the
+        state copied (the log's rows up to now never change)."""
+        extra = {f"norm_{k}": v.copy() for k, v in self.norms.items()}
         if self.obs_stats is not None:
             extra["obs_stats"] = self.obs_stats.to_array()
-        self.folder.write_checkpoint(self.seed, self.es.state, self.log.rows, self.config, runtime, finished,
-                                     self.noise_mode, extra)
+        state = self.es.state
+        state = type(state).from_arrays(*state.to_arrays())
+        log, noise_mode = self.log.rows, self.noise_mode
+        return lambda: self.folder.write_checkpoint(self.seed, state, log, self.config, runtime, finished, noise_mode,
+                                                    extra)
 
     def restore(self, meta: dict, arrays: dict) -> None:
         """Continue from a checkpoint: the state, the statistics and the records exactly as they were."""
@@ -200,7 +208,6 @@ class Run:
 
     def run(self) -> RunSummary:
         start = time.perf_counter()
-        last_save = time.monotonic()
         a = self.config.adapt
         steps_before = self.es.state.steps
         if self.is_root:
@@ -210,24 +217,12 @@ class Run:
                      f"budget {self.max_steps} steps, {self.comm.size} rank(s), noise mode {self.noise_mode}{resumed}")
         # start-up (loading the compiled code) stays out of the generations' figures, reported apart
         self.total_timings["start-up"] = self.total_timings.get("start-up", 0.0) + self.evaluator.warm_up(self.es)
-        while not self.finished:
-            record, stop = self.generation()
-            runtime = self.elapsed_before + time.perf_counter() - start
-            if self.is_root:
-                if not self.quiet:
-                    self.out(record.terminal_line(self.max_steps))
-                if a.saveeachg > 0 and record.generation % a.saveeachg == 0:  # before the checkpoint: resumable
-                    self.folder.write_generation(self.seed, self.es.state, self.current_norm())
-                if stop or record.generation % a.checkpointeach == 0:
-                    self.checkpoint(runtime)
-                if stop or (a.saveeach > 0 and time.monotonic() - last_save > 60 * a.saveeach):
-                    self.save_results(runtime)
-                    last_save = time.monotonic()
-            if stop:
-                self.evaluator.close()
-                raise StopRequested(f"stopped as asked after generation {record.generation}; its files and "
-                                    f"checkpoint are written; continue with: evoseed train --resume "
-                                    f"{self.folder.path}", exit_code=128 + (self.stop.signum or FORWARDED))
+        try:
+            self._generations(start)
+        except BaseException:
+            self._write_deferred()
+            raise
+        self.evaluator.deferred()  # a checkpoint left for a next phase: the final one below replaces it
         self.evaluator.close()
         seconds = time.perf_counter() - start
         runtime = self.elapsed_before + seconds
@@ -237,6 +232,42 @@ class Run:
         s = self.es.state
         return RunSummary(self.seed, s.generation, s.steps, s.best_fitness, s.best_gen_fitness, seconds,
                           s.steps - steps_before, dict(self.total_timings))
+
+    def _write_deferred(self) -> None:
+        """On the way out of a failed run, write the checkpoint left for the next phase (a whole generation's,
+        consistent): the run resumes from there. A failure to write it leaves the one before, and the
+        first error is what the user sees."""
+        work = self.evaluator.deferred()
+        if work is not None:
+            try:
+                work()
+            except Exception:  # noqa: BLE001 - the error being raised is the one to report
+                pass
+
+    def _generations(self, start: float) -> None:
+        """Generations until the run is finished (or stopped as asked), rank 0 writing as it goes."""
+        a = self.config.adapt
+        last_save = time.monotonic()
+        while not self.finished:
+            record, stop = self.generation()
+            runtime = self.elapsed_before + time.perf_counter() - start
+            if self.is_root:
+                if not self.quiet:
+                    self.out(record.terminal_line(self.max_steps))
+                if a.saveeachg > 0 and record.generation % a.saveeachg == 0:  # before the checkpoint: resumable
+                    self.folder.write_generation(self.seed, self.es.state, self.current_norm())
+                if stop:
+                    self.checkpoint(runtime)
+                elif record.generation % a.checkpointeach == 0:  # written while the other ranks run chunks
+                    self.evaluator.defer(self._checkpoint_of_now(runtime))
+                if stop or (a.saveeach > 0 and time.monotonic() - last_save > 60 * a.saveeach):
+                    self.save_results(runtime)
+                    last_save = time.monotonic()
+            if stop:
+                self.evaluator.close()
+                raise StopRequested(f"stopped as asked after generation {record.generation}; its files and "
+                                    f"checkpoint are written; continue with: evoseed train --resume "
+                                    f"{self.folder.path}", exit_code=128 + (self.stop.signum or FORWARDED))
 
 
 # -- setting up -------------------------------------------------------------------------------------

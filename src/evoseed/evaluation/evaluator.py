@@ -150,6 +150,18 @@ class Evaluator:
         self._streams: dict[int, object] = {}  # phase size -> its stream, reused (:meth:`_stream`)
         self._conditions_ahead: dict[int, np.ndarray] = {}  # generation -> its episode starts
         self._plans: dict[tuple[int, int], SamplePlan] = {}  # sample chunk [lo, hi) -> :meth:`_sample_plan`
+        self._deferred = None  # work for the start of the next phase (:meth:`defer`)
+
+    def defer(self, work) -> None:
+        """Run ``work()`` on this rank at the start of the next phase, before it takes a chunk: rank 0's
+        checkpoint, which the node's other ranks then absorb by taking more chunks, where at the end of
+        a generation they would all wait for it at the next collective (docs/scaling.md section 4)."""
+        self._deferred = work
+
+    def deferred(self):
+        """The work :meth:`defer` left for the next phase (None if none), now no longer pending."""
+        work, self._deferred = self._deferred, None
+        return work
 
     def _stream(self, items: int, collect: np.ndarray | None = None):
         """The task's stream (:class:`evoseed.rollouts.ItemStream`) of a phase of ``items`` items: made
@@ -272,7 +284,7 @@ class Evaluator:
         stream = self._stream(self.sample_chunks.items, collect)
         phase = run_phase(self.comm, self.sample_chunks, self.taker,
                           lambda lo, hi: self._feed_samples(stream, es, generation, centroid_conditions, lo, hi),
-                          stream, stop, collect, self.stats_width)
+                          stream, stop, collect, self.stats_width, first=self.deferred())
         return self._sample_results(phase, phase.returns, phase.stats)
 
     # -- the generalisation test ------------------------------------------------------------------
@@ -283,7 +295,7 @@ class Evaluator:
         params = np.asarray(params_n, dtype=np.float64)[None, :]
         stream = self._stream(self.nttrials, collect)
         phase = run_phase(self.comm, self.test_chunks, self.taker, lambda lo, hi: self._feed_test(stream, params, lo, hi),
-                          stream, collect=collect, width=self.stats_width)
+                          stream, collect=collect, width=self.stats_width, first=self.deferred())
         return TestResults(float(phase.returns.mean()), phase.steps, phase.times, phase.rank_seconds, phase.stats)
 
     # -- both in one phase --------------------------------------------------------------------------
@@ -308,7 +320,8 @@ class Evaluator:
                 self._feed_test(stream, params, max(lo, split) - split, hi - split, first_item=split)
             return built
 
-        phase = run_phase(self.comm, self.folded_chunks, self.taker, feed, stream, stop, split=split)
+        phase = run_phase(self.comm, self.folded_chunks, self.taker, feed, stream, stop, split=split,
+                          first=self.deferred())
         no_stats = np.zeros((0, self.stats_width))
         test = TestResults(float(phase.returns[split:].mean()), phase.later_steps, phase.times, phase.rank_seconds,
                            no_stats)

@@ -48,12 +48,19 @@ FeedChunk = Callable[[int, int], float]
 
 
 def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChunk, stream, stop: bool = False,
-              collect: np.ndarray | None = None, width: int = 0, split: int | None = None) -> PhaseResult:
+              collect: np.ndarray | None = None, width: int = 0, split: int | None = None,
+              first: Callable[[], None] | None = None) -> PhaseResult:
     """Take chunks until the node's are gone, feeding each to ``stream`` (an
     :class:`evoseed.rollouts.ItemStream` of the phase's items), finish it, then exchange reports and
     place every return (and every statistics row of the items ``collect`` flags, rows ``width``
-    wide) in item order. With ``split``, the steps of items ``split`` on are counted apart."""
+    wide) in item order. With ``split``, the steps of items ``split`` on are counted apart.
+    ``first``: work this rank does before it takes a chunk (rank 0's checkpoint), while the node's
+    other ranks take its share; counted in its compute seconds, not in its evaluation time."""
     t0 = time.perf_counter()
+    aside = 0.0
+    if first is not None:
+        first()
+        aside = time.perf_counter() - t0
     node = chunks.node_of_rank[comm.rank]
     done, building = [], 0.0
     for j in taker.take(chunks.count(node)):
@@ -77,5 +84,5 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
                                                 row_of, placed, placed_stats, per_rank)
     rank_seconds = per_rank[:, 2]
     wait = float(rank_seconds.max() - rank_seconds[comm.rank])
-    times = PhaseTimes(noise=building, evaluate=t1 - t0 - building, wait=wait, comm=max(t2 - t1 - wait, 0.0))
+    times = PhaseTimes(noise=building, evaluate=t1 - t0 - aside - building, wait=wait, comm=max(t2 - t1 - wait, 0.0))
     return PhaseResult(placed, int(steps), rank_seconds, bool(stopped), times, placed_stats, int(later_steps))

@@ -14,7 +14,8 @@ generation loses, P T(P) - T(1), are split into named terms; the largest one is 
 - ``fewer episodes than ranks``: ranks that got no episode at all in a phase (the generalisation
   test has 500 episodes);
 - ``update noise``: the update on every rank (shared noise mode: every rank regenerates all pairs), and
-  the rest that does not divide (choosing what to test, rank 0's checkpoint every 10 generations);
+  the rest that does not divide (choosing what to test, the checksum; rank 0's checkpoint, every 10
+  generations at the start of a phase, costs its own seconds and what the schedule loses to it);
 - ``allgather``: the phases' collectives (:mod:`evoseed.scale.network`);
 - ``placing returns``: after the chunks, every rank decodes every report and places every return.
 """
@@ -29,7 +30,7 @@ import numpy as np
 from evoseed.errors import EvoseedError
 from evoseed.scale import costs as costs_mod
 from evoseed.scale.network import Network
-from evoseed.scale.simulate import CostTable, GenerationResult, WhatIf, folds_test, simulate_generation
+from evoseed.scale.simulate import CHECKPOINT_EACH, CostTable, GenerationResult, WhatIf, folds_test, simulate_generation
 
 RANKS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
 #: the committed measurement of configs/ErDpole.ini (docs/scaling.md says how it was made)
@@ -51,44 +52,53 @@ def losses(result: GenerationResult, one: GenerationResult) -> dict[str, float]:
         idle_tail += float(waiting[~none].sum())
     busy_p = sum(p.rank_seconds.sum() for p in result.phases)
     busy_1 = sum(p.rank_seconds.sum() for p in one.phases)
-    takes = busy_p - busy_1 - (eval_p - eval_1) - (build_p - build_1)  # the counter's takes
+    checkpoint = result.late - one.late  # rank 0's checkpoint, in its busy seconds
+    takes = busy_p - busy_1 - (eval_p - eval_1) - (build_p - build_1) - checkpoint  # the counter's takes
     return {
         "lanes part-empty": eval_p - eval_1,
         "candidate building": build_p - build_1 + takes,
         "tail of the last chunks": idle_tail,
         "fewer episodes than ranks": idle_none,
-        "update noise": P * (result.update + result.other) - (one.update + one.other),
+        "update noise": P * (result.update + result.other) - (one.update + one.other) + checkpoint,
         "allgather": P * sum(p.gather for p in result.phases),
         "placing returns": P * sum(p.tail for p in result.phases) - sum(p.tail for p in one.phases),
     }
 
 
 def predict(costs: dict, ranks=RANKS, cores_per_node=(64, 32), clock: str = "cpu", what: WhatIf = WhatIf(),
-            table: CostTable | None = None) -> dict:
+            table: CostTable | None = None, checkpoint_each: int = CHECKPOINT_EACH) -> dict:
     """The table: per (cores per node, ranks), the mean over the measured generations of the time a
-    generation, speedup, efficiency, idle share, each loss term and the limiting one."""
+    generation, speedup, efficiency, idle share, each loss term and the limiting one; each generation
+    weighed as one of ``checkpoint_each`` of which one holds rank 0's checkpoint."""
     table = table or CostTable(costs, clock)
+    share = 1.0 / checkpoint_each
+    # (generation, whether rank 0 writes a checkpoint in it) and its weight in the mean
+    variants = [((g, c), (share if c else 1.0 - share) / len(table.generations))
+                for g in table.generations for c in (False, True)]
+
+    def mean(value) -> float:
+        return float(sum(w * value(v) for v, w in variants))
+
     rows = []
     for per_node in cores_per_node:
         network = Network(cores_per_node=per_node)
-        ones = {g: simulate_generation(table, g, 1, network, what) for g in table.generations}
+        ones = {v: simulate_generation(table, v[0], 1, network, what, checkpoint=v[1]) for v, _ in variants}
         for P in ranks:
             if P <= per_node and per_node != cores_per_node[0]:
                 continue  # within one node the node size does not matter: listed once
-            results = {g: simulate_generation(table, g, P, network, what) for g in table.generations}
-            t1 = np.mean([ones[g].seconds for g in table.generations])
-            tp = np.mean([results[g].seconds for g in table.generations])
-            lost = {k: float(np.mean([losses(results[g], ones[g])[k] for g in table.generations]))
-                    for k in losses(results[table.generations[0]], ones[table.generations[0]])}
+            results = {v: simulate_generation(table, v[0], P, network, what, checkpoint=v[1]) for v, _ in variants}
+            t1 = mean(lambda v: ones[v].seconds)
+            tp = mean(lambda v: results[v].seconds)
+            terms = {v: losses(results[v], ones[v]) for v, _ in variants}
+            lost = {k: mean(lambda v: terms[v][k]) for k in terms[variants[0][0]]}
             limit = max(lost, key=lost.get) if P > 1 else "-"
-            phases = [results[g].phases for g in table.generations]
             rows.append({
                 "ranks": P, "cores_per_node": min(P, per_node), "nodes": -(-P // per_node),
                 "generation_ms": 1e3 * tp, "speedup": t1 / tp, "efficiency": t1 / (P * tp),
-                "idle_share": float(np.mean([results[g].idle_share for g in table.generations])),
+                "idle_share": mean(lambda v: results[v].idle_share),
                 "episodes_per_rank": (2 * costs["meta"]["pairs"] + 1) * costs["meta"]["ntrials"] / P,
-                "chunks_max_per_rank": int(max(ph[0].chunks.max() for ph in phases)),
-                "measured_chunk_share": float(np.mean([ph[0].measured_share for ph in phases])),
+                "chunks_max_per_rank": int(max(r.phases[0].chunks.max() for r in results.values())),
+                "measured_chunk_share": mean(lambda v: results[v].phases[0].measured_share),
                 "lost_ms": {k: 1e3 * v / P for k, v in lost.items()},  # per rank: adds to T(P) - T(1)/P
                 "limit": limit,
             })

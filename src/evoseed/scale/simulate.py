@@ -39,19 +39,21 @@ class NodeSchedule:
     evaluating: float  # seconds of episodes over the node's ranks
 
 
-def _ranks_at_start(workers: int, setup_s: float):
-    """(heap of (time free, rank), chunks taken, episodes taken) of a node's ranks starting at ``setup_s``."""
-    free = [(setup_s, r) for r in range(workers)]
+def _ranks_at_start(workers: int, setup_s: float, late_s: float = 0.0):
+    """(heap of (time free, rank), chunks taken, episodes taken) of a node's ranks starting at ``setup_s``,
+    its first rank ``late_s`` later (rank 0 writing the checkpoint)."""
+    free = [(setup_s + (late_s if r == 0 else 0.0), r) for r in range(workers)]
     heapq.heapify(free)
     return free, np.zeros(workers, dtype=np.int64), np.zeros(workers, dtype=np.int64)
 
 
 def schedule_node(edges: np.ndarray, gap_s: np.ndarray, eval_s: np.ndarray, workers: int, take_s: float = 0.0,
-                  setup_s: float = 0.0) -> NodeSchedule:
-    """List-schedule the chunks ``edges`` (in order) on ``workers`` ranks that start at ``setup_s``:
-    the earliest free rank (the lower one on a tie) takes the next chunk, paying ``take_s`` + its gap +
-    its episodes; each rank pays one more take at the end (the counter past the last chunk)."""
-    free, chunks, episodes = _ranks_at_start(workers, setup_s)
+                  setup_s: float = 0.0, late_s: float = 0.0) -> NodeSchedule:
+    """List-schedule the chunks ``edges`` (in order) on ``workers`` ranks that start at ``setup_s`` (the
+    first ``late_s`` later): the earliest free rank (the lower one on a tie) takes the next chunk, paying
+    ``take_s`` + its gap + its episodes; each rank pays one more take at the end (the counter past the last
+    chunk)."""
+    free, chunks, episodes = _ranks_at_start(workers, setup_s, late_s)
     for j in range(len(edges) - 1):
         t, r = heapq.heappop(free)
         chunks[r] += 1
@@ -88,13 +90,14 @@ class _StreamingRank:
 
 
 def stream_node(edges: np.ndarray, gap_s: np.ndarray, steps: np.ndarray, cost: ChunkCost, workers: int,
-                take_s: float = 0.0, setup_s: float = 0.0) -> NodeSchedule:
+                take_s: float = 0.0, setup_s: float = 0.0, late_s: float = 0.0) -> NodeSchedule:
     """The node's phase as the code runs it: a rank takes the next chunk (take, gap, ``cost.call`` to
     feed it) whenever one of its lanes is free and nothing is queued (the earliest such rank first, the
     lower on a tie), its lanes run on from chunk to chunk, and once the counter is past the last chunk
-    (one more take) it runs its lanes to the end. ``steps``: every item's episode length."""
+    (one more take) it runs its lanes to the end. ``steps``: every item's episode length; the first rank
+    starts ``late_s`` after the others."""
     ranks = [_StreamingRank(cost) for _ in range(workers)]
-    free, chunks, episodes = _ranks_at_start(workers, setup_s)
+    free, chunks, episodes = _ranks_at_start(workers, setup_s, late_s)
     seconds = np.zeros(workers)
     evaluating = 0.0
     for j in range(len(edges) - 1):
@@ -283,7 +286,8 @@ class PhaseResult:
 
 
 def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, network: Network,
-                   what: WhatIf = WhatIf()) -> PhaseResult:
+                   what: WhatIf = WhatIf(), late_s: float = 0.0) -> PhaseResult:
+    """One phase on ``ranks`` ranks; rank 0 starts ``late_s`` after the others (its checkpoint)."""
     per_node = min(ranks, network.cores_per_node)
     groups = node_groups(ranks, network.cores_per_node)
     meta = table.meta
@@ -303,9 +307,9 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
                               for lo, hi in zip(edges[:-1], edges[1:])])
         if what.streaming:
             s = stream_node(edges, gap_s, table.steps(generation, phase), table.streamed, len(group), take_s,
-                            setup + stream_s)
+                            setup + stream_s, late_s if node == 0 else 0.0)
         else:
-            s = schedule_node(edges, gap_s, eval_s, len(group), take_s, setup)
+            s = schedule_node(edges, gap_s, eval_s, len(group), take_s, setup, late_s if node == 0 else 0.0)
         secs.append(s.seconds)
         nchunks.append(s.chunks)
         neps.append(s.episodes)
@@ -328,7 +332,8 @@ class GenerationResult:
     per_node: int
     phases: list[PhaseResult]
     update: float  # the update (tell), on every rank: shared noise mode regenerates every pair
-    other: float  # choosing what to test, the checksum and rank 0's checkpoint (every 10 generations)
+    other: float  # choosing what to test, the checksum
+    late: float = 0.0  # rank 0's checkpoint at the start of the first phase (its seconds)
 
     @property
     def seconds(self) -> float:
@@ -342,21 +347,31 @@ class GenerationResult:
         return float(idle / (self.ranks * busiest)) if busiest > 0 else 0.0
 
 
-#: CPU seconds of rank 0's checkpoint (``Run.checkpoint`` of the ErDpole run at generation 20, least of 5),
-#: written every ``checkpointeach`` (10) generations while the other ranks wait at the next collective;
+#: CPU seconds of rank 0's checkpoint (``Run.checkpoint`` of the ErDpole run at generation 20, least of 5);
 #: costs files measure their own (meta ``checkpoint_s``, the measured run's checkpoint at its generation)
 CHECKPOINT_S = 1.8e-3
+#: generations a checkpoint (the config's ``checkpointeach``, default 10)
+CHECKPOINT_EACH = 10
+
+
+def writes_checkpoint(generation: int, each: int = CHECKPOINT_EACH) -> bool:
+    """Whether rank 0 writes a checkpoint in this generation's first phase: that of the generation before,
+    every ``each`` generations (``Evaluator.defer``)."""
+    return generation > 1 and (generation - 1) % each == 0
 
 
 def simulate_generation(table: CostTable, generation: int, ranks: int, network: Network,
                         what: WhatIf = WhatIf(), checksum_each: int = 10, checkpoint_s: float | None = None,
-                        checkpoint_each: int = 10) -> GenerationResult:
+                        checkpoint: bool = False) -> GenerationResult:
+    """One generation; with ``checkpoint``, rank 0 writes the checkpoint (``checkpoint_s``, default the costs
+    file's) before it takes a chunk of the first phase, while the other ranks of its node take chunks."""
     if checkpoint_s is None:
         checkpoint_s = float(table.meta.get("checkpoint_s", CHECKPOINT_S))
+    late = checkpoint_s if checkpoint and not what.schedule_only else 0.0
     fold = folds_test(table.meta) if what.fold_test is None else what.fold_test
-    phases = [simulate_phase(table, generation, phase, ranks, network, what) for phase in ((FOLDED,) if fold else (0, 1))]
+    phases = [simulate_phase(table, generation, phase, ranks, network, what, late_s=late if k == 0 else 0.0)
+              for k, phase in enumerate((FOLDED,) if fold else (0, 1))]
     checksum = network.allgatherv(ranks, 64.0) / checksum_each if ranks > 1 else 0.0
-    checksum += checkpoint_s / checkpoint_each
     update = table.update_s[generation]
     divides = table.meta.get("noise_mode") == "reduce" if what.update_divides is None else what.update_divides
     if divides and ranks > 1:  # the noise sum divides; the rest of tell (Adam, ranks) does not
@@ -365,4 +380,4 @@ def simulate_generation(table: CostTable, generation: int, ranks: int, network: 
     other = table.choose_s[generation] + checksum
     if what.schedule_only:
         update, other = table.noise_s[generation] / ranks, 0.0
-    return GenerationResult(ranks, min(ranks, network.cores_per_node), phases, update, other)
+    return GenerationResult(ranks, min(ranks, network.cores_per_node), phases, update, other, late)

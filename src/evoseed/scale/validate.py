@@ -17,7 +17,7 @@ import numpy as np
 
 from evoseed.errors import EvoseedError
 from evoseed.scale.network import Network
-from evoseed.scale.simulate import CostTable, simulate_generation
+from evoseed.scale.simulate import CostTable, simulate_generation, writes_checkpoint
 
 #: the published mpi4py version: 38% less time on 4 cores than on 1
 PUBLISHED_4_CORE_SPEEDUP = 1.0 / (1.0 - 0.38)
@@ -50,7 +50,7 @@ def against_runs(costs: dict, run_dirs: dict[int, str], seed: int = 1) -> dict:
                    "run_noise_ms": 1e3 * float(log["noise_s"][i]), "run_evaluate_ms": 1e3 * float(log["evaluate_s"][i]),
                    "run_update_ms": 1e3 * float(log["update_s"][i])}
             for clock, table in tables.items():
-                sim = simulate_generation(table, g, ranks, network)
+                sim = simulate_generation(table, g, ranks, network, checkpoint=writes_checkpoint(g))
                 row[f"model_{clock}_ms"] = 1e3 * sim.seconds
                 row[f"model_{clock}_idle_share"] = sim.idle_share
                 row[f"model_{clock}_chunks_per_rank"] = [int(c) for c in sim.phases[0].chunks]
@@ -69,8 +69,8 @@ def against_runs(costs: dict, run_dirs: dict[int, str], seed: int = 1) -> dict:
         for c in ("run", "model_cpu", "model_wall"):
             summary[f"speedup_2_{c}"] = summary[1][f"{c}_ms"] / summary[2][f"{c}_ms"]
     network = Network(cores_per_node=4)
-    ones = [simulate_generation(tables["cpu"], g, 1, network).seconds for g in gens]
-    fours = [simulate_generation(tables["cpu"], g, 4, network).seconds for g in gens]
+    ones = [simulate_generation(tables["cpu"], g, 1, network, checkpoint=writes_checkpoint(g)).seconds for g in gens]
+    fours = [simulate_generation(tables["cpu"], g, 4, network, checkpoint=writes_checkpoint(g)).seconds for g in gens]
     summary["speedup_4_model"] = float(np.mean(ones) / np.mean(fours))
     summary["speedup_4_published"] = PUBLISHED_4_CORE_SPEEDUP
     return {"rows": rows, "summary": summary, "generations": gens}
