@@ -10,7 +10,7 @@ from evoseed.config import parse_config
 from evoseed.es import OpenAIES
 from evoseed.evaluation import Evaluator
 from evoseed.evaluation.schedule import PhaseChunks
-from evoseed.evaluation.wire import Report, own_message, place_reports
+from evoseed.evaluation.wire import Report, mean_of, own_message, place_reports
 from evoseed.parallel import SerialCommunicator
 from evoseed.task import Task
 
@@ -184,11 +184,30 @@ def test_every_ranks_report_is_placed_where_its_items_belong():
         messages.append(Report(np.array(ids, dtype=np.int64), returns, [1234, 0, 2**52][rank], 0.25 * rank, rank == 1,
                                rows.reshape(-1), 77 * rank).encode())
     placed, placed_stats, per_rank = np.full(100, -1.0), np.full((count, 3), -1.0), np.zeros((3, 4))
+    groups = np.array([0, 10, 20, 37, 100])  # the items whose mean return is given: uneven runs
+    means = np.empty(4)
     totals = place_reports(np.concatenate(messages), np.array([m.size for m in messages]), chunks.all_lo,
-                           chunks.all_hi, chunks.rank_base, flags, row_of, placed, placed_stats, per_rank)
-    assert totals == (1234 + 2**52, 77 + 154, True)
+                           chunks.all_hi, chunks.rank_base, flags, row_of, placed, placed_stats, per_rank, groups, means)
+    assert totals == (1234 + 2**52, 77 + 154, True, 0.5)  # steps, later steps, a stop, the slowest rank's seconds
+    assert means.tobytes() == np.array([expected[a:b].mean() for a, b in zip(groups[:-1], groups[1:])]).tobytes()
     covered = [i for rank, ids in enumerate(taken) for j in ids
                for i in range(chunks.edges[chunks.node_of_rank[rank]][j], chunks.edges[chunks.node_of_rank[rank]][j + 1])]
     assert len(covered) == len(set(covered)) > 30 and chunks.edges[1][0] > 0  # the second node's range is not at 0
     assert placed.tobytes() == expected.tobytes() and placed_stats.tobytes() == expected_stats.tobytes()
     np.testing.assert_array_equal(per_rank, [[1234, 0, 0.0, 0], [0, 77, 0.25, 1], [2**52, 154, 0.5, 0]])
+
+
+@pytest.mark.parametrize("episodes", [1, 7, 8, 10, 100, 129, 500, 1000, 5010])
+def test_the_compiled_means_are_numpys_bit_for_bit(episodes):
+    """A phase's mean returns formed in the compiled placing pass (numpy's pairwise summation order, then the
+    division by the count): ``ndarray.mean`` exactly, for runs on either side of the pairwise sum's blocks (8
+    and 128 values), values of many magnitudes, NaN, infinities, all -0.0."""
+    rng = np.random.default_rng(episodes)
+    for rows in (1, 3, 501):
+        values = rng.normal(0, 1e3, rows * episodes) * rng.choice([1e-9, 1.0, 1e9], rows * episodes)
+        values[rng.random(values.size) < 0.002] = np.nan
+        values[rng.random(values.size) < 0.002] = -np.inf
+        values[-episodes:] = -0.0
+        expected = values.reshape(rows, episodes).mean(axis=1)
+        got = np.array([mean_of(values, r * episodes, (r + 1) * episodes) for r in range(rows)])
+        assert got.tobytes() == expected.tobytes()

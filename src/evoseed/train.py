@@ -47,8 +47,9 @@ class RunSummary:
 
 def _idle_share(*rank_seconds: np.ndarray) -> float:
     """Rank-seconds spent waiting for the slowest rank, over all rank-seconds of the work phases."""
-    busiest = sum(r.max() for r in rank_seconds)
-    idle = sum((r.max() - r).sum() for r in rank_seconds)
+    slowest = [np.maximum.reduce(r) for r in rank_seconds]  # numpy's C calls (cold after the kernel)
+    busiest = sum(slowest)
+    idle = sum(np.add.reduce(m - r) for m, r in zip(slowest, rank_seconds))
     return float(idle / (len(rank_seconds[0]) * busiest)) if busiest > 0 else 0.0
 
 

@@ -66,7 +66,9 @@ def phase_chunks(config, nparams: int, groups: list[list[int]], pairs: int | Non
     pairs = config.adapt.pairs if pairs is None else pairs
     ntrials = config.policy.ntrials
     max_chunk = (chunk_genotypes(nparams) - 4) * ntrials
-    return (PhaseChunks((2 * pairs + 1) * ntrials, groups, max_chunk=max_chunk, align=2 * ntrials),
+    items = (2 * pairs + 1) * ntrials
+    return (PhaseChunks(items, groups, max_chunk=max_chunk, align=2 * ntrials,
+                        means_of=np.arange(0, items + 1, ntrials)),  # each candidate's, then the centroid's
             PhaseChunks(config.policy.nttrials, groups))
 
 
@@ -74,8 +76,9 @@ def folded_chunks(config, nparams: int, groups: list[list[int]], pairs: int | No
     """The chunks of a phase of a generation's samples + centroid followed by the previous generation's
     generalisation test (:meth:`Evaluator.test_and_next_samples`)."""
     samples, _ = phase_chunks(config, nparams, groups, pairs)
-    return PhaseChunks(samples.items + config.policy.nttrials, groups, max_chunk=samples.max_chunk,
-                       align=2 * config.policy.ntrials)
+    items = samples.items + config.policy.nttrials
+    return PhaseChunks(items, groups, max_chunk=samples.max_chunk, align=2 * config.policy.ntrials,
+                       means_of=np.append(samples.means_of, items))  # the samples', then the test's
 
 
 def values_sent_per_generation(config, nparams: int, ranks: int) -> float:
@@ -266,10 +269,10 @@ class Evaluator:
                     np.arange(hi - lo), item_key=np.full(hi - lo, 2 * self.pairs + 1, np.int64))
         return 0.0
 
-    def _sample_results(self, phase, returns: np.ndarray, stats: np.ndarray) -> SampleResults:
-        returns_ce = returns.reshape(2 * self.pairs + 1, self.ntrials)
-        return SampleResults(returns_ce[:-1].mean(axis=1), float(returns_ce[-1].mean()), phase.steps, phase.times,
-                             phase.rank_seconds, phase.stop, stats)
+    def _sample_results(self, phase, means: np.ndarray, stats: np.ndarray) -> SampleResults:
+        """From the phase's mean returns of the 2B candidates, then the centroid."""
+        return SampleResults(means[:-1], float(means[-1]), phase.steps, phase.times, phase.rank_seconds, phase.stop,
+                             stats)
 
     def samples_and_centroid(self, es, stop: bool = False) -> SampleResults:
         """Fitness of all 2B candidates and of the centroid of the generation about to run.
@@ -285,7 +288,7 @@ class Evaluator:
         phase = run_phase(self.comm, self.sample_chunks, self.taker,
                           lambda lo, hi: self._feed_samples(stream, es, generation, centroid_conditions, lo, hi),
                           stream, stop, collect, self.stats_width, first=self.deferred())
-        return self._sample_results(phase, phase.returns, phase.stats)
+        return self._sample_results(phase, phase.means, phase.stats)
 
     # -- the generalisation test ------------------------------------------------------------------
 
@@ -296,7 +299,7 @@ class Evaluator:
         stream = self._stream(self.nttrials, collect)
         phase = run_phase(self.comm, self.test_chunks, self.taker, lambda lo, hi: self._feed_test(stream, params, lo, hi),
                           stream, collect=collect, width=self.stats_width, first=self.deferred())
-        return TestResults(float(phase.returns.mean()), phase.steps, phase.times, phase.rank_seconds, phase.stats)
+        return TestResults(float(phase.means[0]), phase.steps, phase.times, phase.rank_seconds, phase.stats)
 
     # -- both in one phase --------------------------------------------------------------------------
 
@@ -323,10 +326,9 @@ class Evaluator:
         phase = run_phase(self.comm, self.folded_chunks, self.taker, feed, stream, stop, split=split,
                           first=self.deferred())
         no_stats = np.zeros((0, self.stats_width))
-        test = TestResults(float(phase.returns[split:].mean()), phase.later_steps, phase.times, phase.rank_seconds,
-                           no_stats)
-        samples = self._sample_results(phase, phase.returns[:split], no_stats)
-        samples.times, samples.rank_seconds = PhaseTimes(), np.zeros_like(phase.rank_seconds)
+        test = TestResults(float(phase.means[-1]), phase.later_steps, phase.times, phase.rank_seconds, no_stats)
+        samples = self._sample_results(phase, phase.means[:-1], no_stats)
+        samples.times, samples.rank_seconds = PhaseTimes(), np.zeros(phase.rank_seconds.size)
         return test, samples
 
     # -- the update's noise sum -------------------------------------------------------------------

@@ -40,6 +40,7 @@ class PhaseResult:
     times: PhaseTimes  # this rank's
     stats: np.ndarray  # (collecting items, width) observation statistics, in item order
     later_steps: int = 0  # steps of the items from ``split`` on (all ranks)
+    means: np.ndarray | None = None  # the mean return of each run of items of ``PhaseChunks.means_of``
 
 
 #: ``feed_chunk(lo, hi)`` hands items [lo, hi) to the phase's stream (building their candidates first) and
@@ -73,16 +74,16 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
                           row_of, all_stats, stop)
     t1 = time.perf_counter()
     message[SECONDS_AT] = t1 - t0
-    sizes = comm.allgather_vectors(np.array([float(message.size)]), [1] * comm.size).astype(np.int64)
-    gathered = comm.allgather_vectors(message, [int(s) for s in sizes])
+    gathered, sizes = comm.allgather_sized(message)
     t2 = time.perf_counter()
 
     placed = np.empty(chunks.items)
     placed_stats = np.empty((collecting, width))
     per_rank = np.empty((comm.size, 4))  # steps, later steps, seconds, stop
-    steps, later_steps, stopped = place_reports(gathered, sizes, chunks.all_lo, chunks.all_hi, chunks.rank_base, flags,
-                                                row_of, placed, placed_stats, per_rank)
-    rank_seconds = per_rank[:, 2]
-    wait = float(rank_seconds.max() - rank_seconds[comm.rank])
+    means = np.empty(chunks.means_of.size - 1)
+    steps, later_steps, stopped, slowest = place_reports(gathered, sizes, chunks.all_lo, chunks.all_hi, chunks.rank_base,
+                                                         flags, row_of, placed, placed_stats, per_rank, chunks.means_of,
+                                                         means)
+    wait = slowest - (t1 - t0)
     times = PhaseTimes(noise=building, evaluate=t1 - t0 - aside - building, wait=wait, comm=max(t2 - t1 - wait, 0.0))
-    return PhaseResult(placed, int(steps), rank_seconds, bool(stopped), times, placed_stats, int(later_steps))
+    return PhaseResult(placed, steps, per_rank[:, 2], stopped, times, placed_stats, later_steps, means)

@@ -62,8 +62,12 @@ def guided_chunks(lo: int, hi: int, workers: int, max_chunk: int | None = None, 
 class PhaseChunks:
     """The chunks of one phase: per node, the edges of its guided chunks; the same on every rank."""
 
-    def __init__(self, items: int, groups: list[list[int]], max_chunk: int | None = None, align: int = 1):
+    def __init__(self, items: int, groups: list[list[int]], max_chunk: int | None = None, align: int = 1,
+                 means_of: np.ndarray | None = None):
+        """``means_of``: the edges of the runs of items whose mean returns the phase gives (a candidate's
+        episodes; default the whole phase)."""
         self.items, self.max_chunk = items, max_chunk
+        self.means_of = np.array([0, items] if means_of is None else means_of, dtype=np.int64)
         self.edges = [guided_chunks(lo, hi, len(g), max_chunk, align=align)
                       for (lo, hi), g in zip(node_ranges(items, groups), groups)]
         self.node_of_rank = {r: k for k, g in enumerate(groups) for r in g}

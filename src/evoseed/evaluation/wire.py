@@ -78,16 +78,53 @@ def own_message(edges, done, split, returns, steps, flags, row_of, stats, stop):
 
 
 @njit(cache=True)
-def place_reports(gathered, sizes, chunk_lo, chunk_hi, chunk_base, flags, row_of, placed, placed_stats, per_rank):
+def pairwise_sum(values, lo, n):
+    """The sum of values[lo:lo + n] in numpy's order (its pairwise summation: blocks of up to 128 values
+    summed by 8 accumulators, halves of longer runs summed apart), so that a mean formed here is
+    ``ndarray.mean``'s bit for bit (tests/test_evaluate.py holds it to numpy)."""
+    if n < 8:
+        total = 0.0
+        for i in range(lo, lo + n):
+            total += values[i]
+        return total
+    if n <= 128:
+        acc = values[lo:lo + 8].copy()
+        i = 8
+        while i < n - n % 8:
+            for k in range(8):
+                acc[k] += values[lo + i + k]
+            i += 8
+        total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+        while i < n:
+            total += values[lo + i]
+            i += 1
+        return total
+    half = n // 2
+    half -= half % 8
+    return pairwise_sum(values, lo, half) + pairwise_sum(values, lo + half, n - half)
+
+
+@njit(cache=True)
+def mean_of(values, lo, hi):
+    """The mean of values[lo:hi], ``values[lo:hi].mean()`` bit for bit: numpy's reduction starts from 0, then
+    divides by the count."""
+    return (0.0 + pairwise_sum(values, lo, hi - lo)) / (hi - lo)
+
+
+@njit(cache=True)
+def place_reports(gathered, sizes, chunk_lo, chunk_hi, chunk_base, flags, row_of, placed, placed_stats, per_rank,
+                  group_edges, means):
     """Decode the concatenated messages of every rank (rank r's is ``sizes[r]`` values long) and put
     each return where its item belongs: rank r's chunk id j is chunk ``chunk_base[r] + j`` of the
     tables ``chunk_lo``/``chunk_hi`` (items [lo, hi)), its returns go to ``placed[lo:hi]`` and the
     statistics rows of its items that ``flags`` marks to ``placed_stats[row_of[item]]``;
-    ``per_rank[r]`` gets [steps, later steps, compute seconds, stop]. Returns the sums of the steps
-    and later steps over the ranks and whether any rank asked to stop. One compiled pass, whatever
-    the rank count (docs/scaling.md: placing in numpy cost about 0.3 ms a phase on every rank)."""
+    ``per_rank[r]`` gets [steps, later steps, compute seconds, stop]; ``means[g]`` the mean return of
+    items group_edges[g] .. group_edges[g + 1] - 1 (a candidate's episodes, the test's), as numpy's mean.
+    Returns the sums of the steps and later steps over the ranks, whether any rank asked to stop and the
+    slowest rank's seconds. One compiled pass, whatever the rank count: each numpy call here would cost
+    10-70 us of cold Python on every rank after the kernel (docs/scaling.md)."""
     width = placed_stats.shape[1]
-    start, steps, later_steps, stop = 0, 0, 0, False
+    start, steps, later_steps, stop, slowest = 0, 0, 0, False, 0.0
     for r in range(sizes.shape[0]):
         k, m, s = int(gathered[start]), int(gathered[start + 1]), int(gathered[start + 2])
         value = start + _HEAD + k  # the next return
@@ -106,9 +143,12 @@ def place_reports(gathered, sizes, chunk_lo, chunk_hi, chunk_base, flags, row_of
             per_rank[r, i] = gathered[tail + i]
         steps += int(gathered[tail])
         later_steps += int(gathered[tail + 1])
+        slowest = max(slowest, gathered[tail + 2])
         stop = stop or gathered[tail + 3] != 0.0
         start += sizes[r]
-    return steps, later_steps, stop
+    for g in range(means.shape[0]):
+        means[g] = mean_of(placed, group_edges[g], group_edges[g + 1])
+    return steps, later_steps, stop, slowest
 
 
 def values_sent_per_rank(chunks_per_phase: list[int], items_per_phase: list[int], size: int) -> float:

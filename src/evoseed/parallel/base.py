@@ -7,7 +7,7 @@ checksums, and ends the job on failure. Only :mod:`evoseed.parallel.mpi` imports
 
 from __future__ import annotations
 
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -16,8 +16,9 @@ class Communicator(Protocol):
     rank: int
     size: int
 
-    def allgather_vectors(self, local: np.ndarray, counts: Sequence[int]) -> np.ndarray:
-        """Concatenate every rank's float64 vector in rank order (rank r sends counts[r] values)."""
+    def allgather_sized(self, local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every rank's float64 vector, concatenated in rank order, and their sizes (int64, (size,)): one
+        Allgather of the sizes, one Allgatherv of the values."""
 
     def allgather_object(self, value):
         """Every rank's picklable value, in rank order (small things: messages, checksums)."""
@@ -67,10 +68,9 @@ class SerialCommunicator:
     size = 1
     name = "serial"
 
-    def allgather_vectors(self, local, counts):
-        local = np.ascontiguousarray(local, dtype=np.float64)
-        assert local.shape == (counts[0],), (local.shape, counts)
-        return local.copy()
+    def allgather_sized(self, local):
+        local = np.array(local, dtype=np.float64)
+        return local, np.array([local.size], dtype=np.int64)
 
     def allgather_object(self, value):
         return [value]

@@ -46,14 +46,15 @@ class MPICommunicator:
     def work_counter(self):
         return _NodeCounter(self._MPI, self._node_comm())
 
-    def allgather_vectors(self, local, counts):
+    def allgather_sized(self, local):
+        # numpy's C calls only: the Python between two collectives runs on every rank, cold after the kernel
         local = np.ascontiguousarray(local, dtype=np.float64)
-        counts = np.asarray(counts, dtype=np.int64)
-        assert local.shape == (counts[self.rank],), (local.shape, counts, self.rank)
-        displacements = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        out = np.empty(int(counts.sum()), dtype=np.float64)
-        self.comm.Allgatherv(local, [out, counts.tolist(), displacements.tolist(), self._MPI.DOUBLE])
-        return out
+        sizes = np.empty(self.size, dtype=np.int64)
+        self.comm.Allgather([np.array([local.size], dtype=np.int64), self._MPI.INT64_T], [sizes, self._MPI.INT64_T])
+        ends = np.add.accumulate(sizes)
+        out = np.empty(int(ends[-1]), dtype=np.float64)
+        self.comm.Allgatherv(local, [out, sizes, ends - sizes, self._MPI.DOUBLE])
+        return out, sizes
 
     def allgather_object(self, value):
         return self.comm.allgather(value)

@@ -214,7 +214,11 @@ class LaneStream(ItemStream):
         super().restart(item_collect)
         self.lane_ints[1].fill(-1)  # genotype keys are a phase's: every lane reloads its weights
         self.lane_ints[4][0] = 0
-        self._norm = normalization(self.kernel.network)  # normalize = 1: this generation's (mean, std)
+        # normalize = 1: this generation's (mean, std), stacked again only when set_normalization has set new
+        # arrays (those stacked are held, so that a new one is never taken for them)
+        network, held = self.kernel.network, getattr(self, "_norm_of", (None, None))
+        if network.mean is not held[0] or network.std is not held[1]:
+            self._norm, self._norm_of = normalization(network), (network.mean, network.std)
 
     def finish(self):
         none = np.zeros(0, np.int64)

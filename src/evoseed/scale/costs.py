@@ -196,7 +196,10 @@ class NodeStandIn:
         self.groups = groups
         self.size = sum(len(g) for g in groups)
         self.rank = groups[node][0]
-        self._empty = Report(np.zeros(0, np.int64), np.zeros(0), 0, 0.0, False).encode()
+        empty = Report(np.zeros(0, np.int64), np.zeros(0), 0, 0.0, False).encode()
+        # the other ranks' empty reports before and after this one's (a real Allgatherv places them in C)
+        self._before, self._after = np.tile(empty, self.rank), np.tile(empty, self.size - self.rank - 1)
+        self._sizes = np.full(self.size, empty.size, dtype=np.int64)
 
     def node_groups(self):
         return self.groups
@@ -204,14 +207,10 @@ class NodeStandIn:
     def work_counter(self):
         return LocalCounter()
 
-    def allgather_vectors(self, local, counts):
-        if all(c == 1 for c in counts):  # the sizes
-            parts = [np.array([float(self._empty.size)])] * self.size
-        else:
-            parts = [self._empty] * self.size
-        parts = list(parts)
-        parts[self.rank] = np.asarray(local, dtype=np.float64)
-        return np.concatenate(parts)
+    def allgather_sized(self, local):
+        sizes = self._sizes.copy()
+        sizes[self.rank] = local.size
+        return np.concatenate([self._before, np.asarray(local, dtype=np.float64), self._after]), sizes
 
 
 def node_groups(ranks: int, cores_per_node: int) -> list[list[int]]:
