@@ -10,7 +10,8 @@ from evoseed.config import parse_config
 from evoseed.es import OpenAIES
 from evoseed.evaluation import Evaluator
 from evoseed.evaluation.schedule import PhaseChunks
-from evoseed.evaluation.wire import Report, mean_of, own_message, place_reports
+from evoseed.evaluation.wire import Report, own_message, place_reports
+from evoseed.reductions import mean_of
 from evoseed.parallel import SerialCommunicator
 from evoseed.task import Task
 

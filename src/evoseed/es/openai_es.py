@@ -45,6 +45,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from evoseed.reductions import mean_of
+
 from .adam import es_step_compiled
 from .best_so_far import BestSoFar, checked_pair_ids
 from .noise import PerturbationSource
@@ -305,5 +307,5 @@ class OpenAIES(BestSoFar):
             "nan_count": int(nan_count),
             "best_index": int(top),
             "best_sample_fitness": float(fitness_p[top]),
-            "mean_fitness": float(finite_p.mean()) if finite_p.size else float("nan"),
+            "mean_fitness": mean_of(finite_p, 0, finite_p.size) if finite_p.size else float("nan"),  # .mean(), compiled
         }

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from evoseed.reductions import mean_of
+
 _HEAD, _TAIL = 3, 4
 #: where a message holds the rank's compute seconds (the next-to-last value)
 SECONDS_AT = -2
@@ -75,40 +77,6 @@ def own_message(edges, done, split, returns, steps, flags, row_of, stats, stop):
                 row_at += width
     message[row_at], message[row_at + 1], message[row_at + 2], message[row_at + 3] = first_steps, later_steps, 0.0, stop
     return message
-
-
-@njit(cache=True)
-def pairwise_sum(values, lo, n):
-    """The sum of values[lo:lo + n] in numpy's order (its pairwise summation: blocks of up to 128 values
-    summed by 8 accumulators, halves of longer runs summed apart), so that a mean formed here is
-    ``ndarray.mean``'s bit for bit (tests/test_evaluate.py holds it to numpy)."""
-    if n < 8:
-        total = 0.0
-        for i in range(lo, lo + n):
-            total += values[i]
-        return total
-    if n <= 128:
-        acc = values[lo:lo + 8].copy()
-        i = 8
-        while i < n - n % 8:
-            for k in range(8):
-                acc[k] += values[lo + i + k]
-            i += 8
-        total = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
-        while i < n:
-            total += values[lo + i]
-            i += 1
-        return total
-    half = n // 2
-    half -= half % 8
-    return pairwise_sum(values, lo, half) + pairwise_sum(values, lo + half, n - half)
-
-
-@njit(cache=True)
-def mean_of(values, lo, hi):
-    """The mean of values[lo:hi], ``values[lo:hi].mean()`` bit for bit: numpy's reduction starts from 0, then
-    divides by the count."""
-    return (0.0 + pairwise_sum(values, lo, hi - lo)) / (hi - lo)
 
 
 @njit(cache=True)
