@@ -37,6 +37,16 @@ def _generation_key(seed: int, generation: int) -> tuple[int, int]:
     return int(words[0]), int(words[1])
 
 
+@lru_cache(maxsize=64)
+def _generation_keys(seed: int, generation: int) -> tuple[np.uint64, np.uint64]:
+    """:func:`_generation_key` as the compiled fills take it (made once: every chunk builds candidates)."""
+    return tuple(np.uint64(k) for k in _generation_key(seed, generation))
+
+
+#: the ziggurat tables the compiled normals read
+_ZIGGURAT = (philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
+
+
 def perturbation(seed: int, generation: int, pair: int, nparams: int) -> np.ndarray:
     """eps ~ N(0, I) of antithetic pair ``pair`` in generation ``generation``: shape (nparams,), float64.
 
@@ -62,19 +72,17 @@ class PerturbationSource:
         self._buffer = np.empty(philox._buffer_words(self.nparams), dtype=np.uint64)
 
     def pair(self, generation: int, pair: int) -> np.ndarray:
-        key = _generation_key(self.seed, generation)
+        key = _generation_keys(self.seed, generation)
         out = np.empty(self.nparams)
-        philox.fill_normals(np.uint64(key[0]), np.uint64(key[1]), np.uint64(pair), out, self._buffer,
-                            philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
+        philox.fill_normals(key[0], key[1], np.uint64(pair), out, self._buffer, *_ZIGGURAT)
         return out
 
     def weighted_sum(self, generation: int, pairs: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """sum_j weights[j] * eps_{pairs[j]}, accumulated element-wise in the order of ``pairs``."""
-        key = _generation_key(self.seed, generation)
+        key = _generation_keys(self.seed, generation)
         out = np.zeros(self.nparams)
-        philox.accumulate_weighted_normals(np.uint64(key[0]), np.uint64(key[1]), np.asarray(pairs, dtype=np.int64),
-                                           np.asarray(weights, dtype=np.float64), out, self._buffer,
-                                           philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
+        philox.accumulate_weighted_normals(key[0], key[1], np.asarray(pairs, dtype=np.int64),
+                                           np.asarray(weights, dtype=np.float64), out, self._buffer, *_ZIGGURAT)
         return out
 
     def antithetic(self, generation: int, pairs: np.ndarray, centroid: np.ndarray, noise_std: float,
@@ -84,25 +92,23 @@ class PerturbationSource:
         ``out`` (float64, C-contiguous, that shape) is filled and returned instead of a new array:
         a buffer kept from one generation to the next is not page-faulted in again each time.
         """
-        key = _generation_key(self.seed, generation)
+        key = _generation_keys(self.seed, generation)
         pairs = np.asarray(pairs, dtype=np.int64)
         shape = (2 * len(pairs), self.nparams)
         if out is None:
             out = np.empty(shape)
-        elif out.shape != shape or out.dtype != np.float64 or not out.flags.c_contiguous:
+        elif out.shape != shape or out.dtype.char != "d" or not out.flags.c_contiguous:
             raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}")
-        philox.fill_antithetic(np.uint64(key[0]), np.uint64(key[1]), pairs, np.ascontiguousarray(centroid, dtype=np.float64),
-                               float(noise_std), out, self._buffer, philox.ZIG_K, philox.ZIG_W, philox.ZIG_F,
-                               philox.ZIG_R)
+        philox.fill_antithetic(key[0], key[1], pairs, np.ascontiguousarray(centroid, dtype=np.float64),
+                               float(noise_std), out, self._buffer, *_ZIGGURAT)
         return out
 
     def quantized_sum(self, generation: int, pairs: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """sum_j round(weights[j] * eps_{pairs[j]} * 2**QUANTUM_BITS) as int64: exact, so partial
         sums from any split of the pairs add up to the same integers."""
-        key = _generation_key(self.seed, generation)
+        key = _generation_keys(self.seed, generation)
         out = np.zeros(self.nparams, dtype=np.int64)
-        philox.accumulate_quantized_normals(np.uint64(key[0]), np.uint64(key[1]), np.asarray(pairs, dtype=np.int64),
+        philox.accumulate_quantized_normals(key[0], key[1], np.asarray(pairs, dtype=np.int64),
                                             np.asarray(weights, dtype=np.float64), out, self._buffer,
-                                            float(2**philox.QUANTUM_BITS), philox.ZIG_K, philox.ZIG_W,
-                                            philox.ZIG_F, philox.ZIG_R)
+                                            float(2**philox.QUANTUM_BITS), *_ZIGGURAT)
         return out
