@@ -37,6 +37,7 @@ which decides ties (a centroid equal to the best sample does not replace it).
 from __future__ import annotations
 
 import hashlib
+import math
 import numbers
 from collections.abc import Iterable
 from dataclasses import dataclass, replace
@@ -242,7 +243,7 @@ class OpenAIES(BestSoFar):
         """
         fitness_p = self._check_fitness(fitness)
         top = int(self._ranked(fitness_p)[2])  # the top of the stable sort, NaN ranked worst
-        best = fitness_p[top] if np.isfinite(fitness_p[top]) else -np.inf
+        best = fitness_p[top] if math.isfinite(fitness_p[top]) else -math.inf  # math: no numpy call, cold after the kernel
         if centroid_fitness > best:
             return self.state.centroid.copy()
         return self.candidate(top)
@@ -282,7 +283,7 @@ class OpenAIES(BestSoFar):
 
         # Best so far over the samples in candidate order, strictly greater replaces: the result
         # of evorobotpy's sequential updateBest is the first index holding the maximum.
-        if np.isfinite(fitness_p[first_best]) and fitness_p[first_best] > state.best_fitness:
+        if math.isfinite(fitness_p[first_best]) and fitness_p[first_best] > state.best_fitness:
             state.best_fitness = float(fitness_p[first_best])
             state.best_params = self.candidate(first_best)
         if centroid_fitness is not None:
@@ -292,7 +293,7 @@ class OpenAIES(BestSoFar):
         # O(n) memory): the same sum whatever BLAS, threads or ranks do.
         if noise_sum is None:
             noise_sum = self.noise.weighted_sum(generation, np.arange(B), w_b)
-        assert np.shape(noise_sum) == (n,), np.shape(noise_sum)
+        assert noise_sum.shape == (n,), noise_sum.shape
         # g = noise_sum / 2B, d = -g (+ 0.005 c), Adam, c + delta in one compiled pass; the centroid is a new
         # array: earlier copies of it stay valid
         state.centroid, state.m, state.v = es_step_compiled(c_n, state.m, state.v, generation, noise_sum, 2 * B,
