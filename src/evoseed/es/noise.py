@@ -86,8 +86,9 @@ class PerturbationSource:
         return out
 
     def antithetic(self, generation: int, pairs: np.ndarray, centroid: np.ndarray, noise_std: float,
-                   out: np.ndarray | None = None) -> np.ndarray:
-        """Rows [c + sigma eps_b, c - sigma eps_b] for each listed pair: (2 len(pairs), n).
+                   out: np.ndarray | None = None, pairs_below: int = 2**62) -> np.ndarray:
+        """Rows [c + sigma eps_b, c - sigma eps_b] for each listed pair: (2 len(pairs), n); a ValueError
+        naming them if some pair ids are outside [0, pairs_below).
 
         ``out`` (float64, C-contiguous, that shape) is filled and returned instead of a new array:
         a buffer kept from one generation to the next is not page-faulted in again each time.
@@ -99,8 +100,11 @@ class PerturbationSource:
             out = np.empty(shape)
         elif out.shape != shape or out.dtype.char != "d" or not out.flags.c_contiguous:
             raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}")
-        philox.fill_antithetic(key[0], key[1], pairs, np.ascontiguousarray(centroid, dtype=np.float64),
-                               float(noise_std), out, self._buffer, *_ZIGGURAT)
+        bad = philox.fill_antithetic(key[0], key[1], pairs, pairs_below, np.ascontiguousarray(centroid, dtype=np.float64),
+                                     float(noise_std), out, self._buffer, *_ZIGGURAT)
+        if bad >= 0:
+            raise ValueError(f"pair ids must be in [0, {pairs_below}), got "
+                             f"{pairs[(pairs < 0) | (pairs >= pairs_below)][:5].tolist()}")
         return out
 
     def quantized_sum(self, generation: int, pairs: np.ndarray, weights: np.ndarray) -> np.ndarray:

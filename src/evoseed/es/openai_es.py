@@ -197,8 +197,10 @@ class OpenAIES(BestSoFar):
         pair b are rows 2b and 2b + 1 of :meth:`ask`, bit for bit. One MPI rank calls this for
         its share; ``out`` (that shape, float64) is filled in place of a new array.
         """
-        return self.noise.antithetic(self.state.generation + 1, checked_pair_ids(pair_ids, self.pairs), self.state.centroid,
-                                      self.noise_std, out=out)
+        if not (type(pair_ids) is np.ndarray and pair_ids.ndim == 1 and pair_ids.dtype == np.int64):
+            pair_ids = checked_pair_ids(pair_ids, self.pairs)  # the evaluator's int64 ranges: checked in the fill
+        return self.noise.antithetic(self.state.generation + 1, pair_ids, self.state.centroid, self.noise_std, out=out,
+                                     pairs_below=self.pairs)
 
     def ask(self) -> np.ndarray:
         """All 2B candidates of the generation about to run, in candidate order: (2B, n)."""

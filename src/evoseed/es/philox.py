@@ -221,12 +221,17 @@ def accumulate_quantized_normals(k0, k1, pairs, weights, out_int, buf, scale, zk
 
 
 @njit(cache=True)
-def fill_antithetic(k0, k1, pairs, centroid, noise_std, out_kn, buf, zk, zw, zf, zr):
+def fill_antithetic(k0, k1, pairs, pairs_below, centroid, noise_std, out_kn, buf, zk, zw, zf, zr):
     """out_kn[2j] = c + sigma * eps_{pairs[j]}, out_kn[2j + 1] = c - sigma * eps_{pairs[j]}.
 
     The candidates of a rank's pairs in one compiled pass (the same operations, so the same
-    numbers, as building them from :func:`fill_normals` in numpy).
+    numbers, as building them from :func:`fill_normals` in numpy). Returns -1, or, filling nothing,
+    the position of the first pair id outside [0, pairs_below) (the check in the same call: a
+    second compiled call before every chunk's candidates costs some 10 us cold after the kernel).
     """
+    for j in range(pairs.shape[0]):
+        if pairs[j] < 0 or pairs[j] >= pairs_below:
+            return j
     for j in range(pairs.shape[0]):
         plus, minus = out_kn[2 * j], out_kn[2 * j + 1]
         _normals_into(plus, buf, k0, k1, np.uint64(pairs[j]), zk, zw, zf, zr, 1.0, False)  # eps, for now
@@ -234,3 +239,4 @@ def fill_antithetic(k0, k1, pairs, centroid, noise_std, out_kn, buf, zk, zw, zf,
             step = noise_std * plus[i]
             plus[i] = centroid[i] + step
             minus[i] = centroid[i] - step
+    return -1
