@@ -414,3 +414,19 @@ def test_the_ranking_is_reused_only_for_equal_fitness_values():
     assert again is not first and again.tobytes() == ranked_pair_weights(f)[0].tobytes()
     assert same_values(np.array([np.nan, 1.0]), np.array([np.nan, 1.0]))
     assert not same_values(np.array([np.nan, 1.0]), np.array([1.0, 1.0])) and not same_values(np.zeros(2), np.zeros(3))
+
+
+def test_the_candidate_builder_gives_the_candidates_bit_for_bit():
+    """What the evaluator builds a chunk with, made once a phase: the rows of ``candidates`` for any int64 pair
+    ids, into the buffer; a bad id or a wrongly shaped buffer is refused as ``candidates`` refuses it."""
+    es = OpenAIES(np.linspace(-1, 1, 37), pairs=6, noise_std=0.1, stepsize=0.01, seed=4)
+    es.tell(np.arange(12.0))  # a generation past the first, a centroid of its own
+    build = es.candidate_builder()
+    for ids in (np.array([0]), np.array([5, 2, 3]), np.arange(6)):
+        out = np.full((2 * ids.size, 37), np.nan)
+        assert build(ids, out) is out
+        assert out.tobytes() == es.candidates(ids).tobytes()
+    with pytest.raises(ValueError, match="pair ids must be in"):
+        build(np.array([6]), np.empty((2, 37)))
+    with pytest.raises(ValueError, match="out must have shape"):
+        build(np.array([1, 2]), np.empty((2, 37)))

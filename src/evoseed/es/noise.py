@@ -107,6 +107,25 @@ class PerturbationSource:
                              f"{pairs[(pairs < 0) | (pairs >= pairs_below)][:5].tolist()}")
         return out
 
+    def antithetic_builder(self, generation: int, centroid: np.ndarray, noise_std: float, pairs_below: int):
+        """``build(pairs, out)``: :meth:`antithetic` of this generation and centroid into ``out``, the same rows bit
+        for bit, with the key, the centroid and the constants made once: each call is one compiled call (the
+        evaluator builds a chunk's candidates this way; the Python of :meth:`antithetic` costs some 20 us cold
+        after the kernel, every chunk). ``pairs``: an int64 array; ``out``: C-contiguous float64, (2 len(pairs), n)."""
+        k0, k1 = _generation_keys(self.seed, generation)
+        centroid, noise_std, buf = np.ascontiguousarray(centroid, dtype=np.float64), float(noise_std), self._buffer
+        zk, zw, zf, zr = _ZIGGURAT
+
+        def build(pairs: np.ndarray, out: np.ndarray) -> np.ndarray:
+            if out.shape[0] != 2 * pairs.shape[0] or out.shape[1] != centroid.shape[0]:
+                raise ValueError(f"out must have shape {(2 * pairs.shape[0], centroid.shape[0])}, got {out.shape}")
+            if philox.fill_antithetic(k0, k1, pairs, pairs_below, centroid, noise_std, out, buf, zk, zw, zf, zr) >= 0:
+                raise ValueError(f"pair ids must be in [0, {pairs_below}), got "
+                                 f"{pairs[(pairs < 0) | (pairs >= pairs_below)][:5].tolist()}")
+            return out
+
+        return build
+
     def quantized_sum(self, generation: int, pairs: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """sum_j round(weights[j] * eps_{pairs[j]} * 2**QUANTUM_BITS) as int64: exact, so partial
         sums from any split of the pairs add up to the same integers."""

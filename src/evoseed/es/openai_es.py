@@ -202,6 +202,12 @@ class OpenAIES(BestSoFar):
         return self.noise.antithetic(self.state.generation + 1, pair_ids, self.state.centroid, self.noise_std, out=out,
                                      pairs_below=self.pairs)
 
+    def candidate_builder(self):
+        """``build(pair_ids, out)``: :meth:`candidates` of the generation about to run for int64 pair ids into a
+        C-contiguous float64 ``out``, bit for bit, made once a phase (valid until :meth:`tell`)."""
+        return self.noise.antithetic_builder(self.state.generation + 1, self.state.centroid, self.noise_std,
+                                             self.pairs)
+
     def ask(self) -> np.ndarray:
         """All 2B candidates of the generation about to run, in candidate order: (2B, n)."""
         return self.candidates(range(self.pairs))

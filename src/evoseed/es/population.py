@@ -197,6 +197,10 @@ class PopulationStrategy(BestSoFar):
                 out[2 * j + 1] = self.candidate(2 * b + 1)
         return out
 
+    def candidate_builder(self):
+        """``build(pair_ids, out)``: :meth:`candidates` into ``out`` (as OpenAI-ES's, for the evaluator)."""
+        return lambda pair_ids, out: self.candidates(pair_ids, out=out)
+
     def ask(self) -> np.ndarray:
         """All candidates of the generation about to run: (popsize, n)."""
         with one_blas_thread():

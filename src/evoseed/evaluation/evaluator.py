@@ -203,6 +203,7 @@ class Evaluator:
         started = time.perf_counter()
         no_pairs = np.zeros(0, dtype=np.int64)
         es.candidates([0], out=self._buffer[:2])
+        es.candidate_builder()(np.zeros(1, dtype=np.int64), self._buffer[:2])  # the chunks' way
         noise_sum = es.noise.quantized_sum if self.noise_mode == "reduce" else es.noise.weighted_sum
         noise_sum(1, no_pairs, np.zeros(0))  # the update's, in this mode
         scratch, fitness = copy.deepcopy(es), np.zeros(es.popsize)  # the rest of the update, on a copy
@@ -244,16 +245,16 @@ class Evaluator:
                 item_key=genotype)
         return plan
 
-    def _feed_samples(self, stream, es, generation: int, centroid_conditions: np.ndarray, lo: int, hi: int,
+    def _feed_samples(self, stream, build, es, generation: int, centroid_conditions: np.ndarray, lo: int, hi: int,
                       first_item: int = 0) -> float:
-        """Build the candidates of sample items [lo, hi) and feed them to ``stream`` (as its items
-        first_item + lo ..); returns the seconds spent building."""
+        """Build the candidates of sample items [lo, hi) (``build``: ``es.candidate_builder()``'s) and feed them
+        to ``stream`` (as its items first_item + lo ..); returns the seconds spent building."""
         started = time.perf_counter()
         plan = self._sample_plan(lo, hi)
         if self.noise_mode == "reduce":
             self._owned_pairs.append(plan.owned)
         rows = plan.rows
-        params = es.candidates(plan.pairs, out=self._buffer[:rows]) if rows else self._buffer[:0]
+        params = build(plan.pairs, self._buffer[:rows]) if rows else self._buffer[:0]
         if plan.centroid:  # the centroid, after the candidates
             params = self._buffer[:rows + 1]
             params[rows] = es.state.centroid
@@ -285,8 +286,9 @@ class Evaluator:
         self._owned_pairs = []
         collect = self.collecting(generation, 0, self.sample_chunks.items)
         stream = self._stream(self.sample_chunks.items, collect)
+        build = es.candidate_builder()  # the generation's candidates, chunk by chunk
         phase = run_phase(self.comm, self.sample_chunks, self.taker,
-                          lambda lo, hi: self._feed_samples(stream, es, generation, centroid_conditions, lo, hi),
+                          lambda lo, hi: self._feed_samples(stream, build, es, generation, centroid_conditions, lo, hi),
                           stream, stop, collect, self.stats_width, first=self.deferred())
         return self._sample_results(phase, phase.means, phase.stats)
 
@@ -316,9 +318,11 @@ class Evaluator:
         params = np.asarray(params_n, dtype=np.float64)[None, :]
         split = self.sample_chunks.items
         stream = self._stream(self.folded_chunks.items)
+        build = es.candidate_builder()
 
         def feed(lo: int, hi: int) -> float:
-            built = self._feed_samples(stream, es, generation, centroid_conditions, lo, min(hi, split)) if lo < split else 0.0
+            built = (self._feed_samples(stream, build, es, generation, centroid_conditions, lo, min(hi, split))
+                     if lo < split else 0.0)
             if hi > split:
                 self._feed_test(stream, params, max(lo, split) - split, hi - split, first_item=split)
             return built
