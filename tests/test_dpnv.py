@@ -267,7 +267,12 @@ def test_run_outcomes_are_those_of_the_full_tests(monkeypatch):
     full = [run_once("cmaes", seed, budget) for seed, budget in ((1003, 6000), (1009, 4000))]
     fields = [(r.solved, r.evaluations, r.generations, r.generalisation, r.solution) for r in fast]
     assert fields == [(r.solved, r.evaluations, r.generations, r.generalisation, r.solution) for r in full]
-    assert fields[0][:4] == (True, 5792, 362, 278) and fields[1][:2] == (False, 4000)
+    # CMA-ES's trajectory depends on the machine's numpy SIMD and BLAS code (its eigendecomposition, exp): on the
+    # AVX-512 VM of docs/dpnv.md section 4b seed 1003 solves after 5,792 evaluations and 1009 not within 4,000; on
+    # the AVX2 VM of 18 December 2026 (commit 979dfe5 as well) 1003 not within 6,000 and 1009 after 3,088. Either
+    # known pair of outcomes (each one solved run, one not), nothing else
+    assert (fields[0][:4], fields[1][:2]) in (((True, 5792, 362, 278), (False, 4000)),
+                                              ((False, 6000, 375, -1), (True, 3088)))
 
 
 def test_population_strategies_run_on_dpnv():

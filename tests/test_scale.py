@@ -185,8 +185,13 @@ def test_pairs_built_is_the_evaluators_rule(tmp_path):
     task = Task(config)
     es = OpenAIES(task.initial_params(1), pairs=3, seed=1)
     built = []
-    real = es.candidates
-    es.candidates = lambda ids, out=None: (built.append(len(list(ids))), real(ids, out=out))[1]
+    real = es.candidate_builder
+
+    def recording_builder():  # what the evaluator builds each chunk's candidates with
+        build = real()
+        return lambda ids, out: (built.append(len(ids)), build(ids, out))[1]
+
+    es.candidate_builder = recording_builder
     evaluator = Evaluator(task, 1, NodeStandIn([list(range(4))]), "shared")
     evaluator.taker = ChunkTaker(LocalCounter(), 1)
     evaluator.samples_and_centroid(es)
