@@ -93,19 +93,13 @@ class PerturbationSource:
         ``out`` (float64, C-contiguous, that shape) is filled and returned instead of a new array:
         a buffer kept from one generation to the next is not page-faulted in again each time.
         """
-        key = _generation_keys(self.seed, generation)
         pairs = np.asarray(pairs, dtype=np.int64)
         shape = (2 * len(pairs), self.nparams)
         if out is None:
             out = np.empty(shape)
         elif out.shape != shape or out.dtype.char != "d" or not out.flags.c_contiguous:
             raise ValueError(f"out must be a C-contiguous float64 array of shape {shape}")
-        bad = philox.fill_antithetic(key[0], key[1], pairs, pairs_below, np.ascontiguousarray(centroid, dtype=np.float64),
-                                     float(noise_std), out, self._buffer, *_ZIGGURAT)
-        if bad >= 0:
-            raise ValueError(f"pair ids must be in [0, {pairs_below}), got "
-                             f"{pairs[(pairs < 0) | (pairs >= pairs_below)][:5].tolist()}")
-        return out
+        return self.antithetic_builder(generation, centroid, noise_std, pairs_below)(pairs, out)
 
     def antithetic_builder(self, generation: int, centroid: np.ndarray, noise_std: float, pairs_below: int):
         """``build(pairs, out)``: :meth:`antithetic` of this generation and centroid into ``out``, the same rows bit
