@@ -122,6 +122,33 @@ def test_one_rank_is_the_sum_of_the_costs():
     assert alone.seconds == pytest.approx(items * 1e-3 + pairs_only + 2e-3)
 
 
+def test_a_lane_loop_with_no_cost_of_its_own_leaves_each_step_its_lanes_share():
+    """``WhatIf(iteration_s=0)``: on 4 lanes whose iteration costs u + v busy lanes, one rank's generation
+    (the schedule alone) is v a step of every episode, the pairs' building and the update, on one rank as
+    on four; with the fitted u it is more, by u an iteration."""
+    costs = synthetic_costs(pairs=5, ntrials=4, nttrials=6, steps=10, update=2e-3, pair=5e-5)
+    u, v = 3e-6, 4e-7
+    costs["chunk_cost"] = ChunkCost(0.0, 0.0, v, u, 0.0, 5e-5, 4).to_array()
+    meta, table = costs["meta"], CostTable(costs)
+    items = (2 * 5 + 1) * 4 + 6
+    edges = phase_edges(meta, 1, 64, 2)[0]
+    pairs_only = sum(5e-5 * pairs_built(int(a), int(b), meta["ntrials"], meta["pairs"])
+                     for a, b in zip(edges[:-1], edges[1:]))
+    free = WhatIf(fold_test=True, schedule_only=True, iteration_s=0.0)
+    one = simulate_generation(table, 7, 1, Network(), free)
+    assert one.seconds == pytest.approx(items * 10 * v + pairs_only + 2e-3)
+    fitted = simulate_generation(table, 7, 1, Network(), WhatIf(fold_test=True, schedule_only=True))
+    assert fitted.seconds > one.seconds + u * items * 10 / 4 * 0.99  # at least one full-lanes iteration per 4 steps
+    # on 4 ranks every step still costs v: the ranks' busy seconds add up to the steps, their chunks' pairs, the takes
+    network = Network()
+    four = simulate_generation(table, 7, 4, network, free)
+    edges = phase_edges(meta, 4, 64, 2)[0]
+    pairs_four = sum(5e-5 * pairs_built(int(a), int(b), meta["ntrials"], meta["pairs"])
+                     for a, b in zip(edges[:-1], edges[1:]))
+    takes = network.take_s * (len(edges) - 1 + 4)
+    assert sum(four.phases[0].rank_seconds) == pytest.approx(items * 10 * v + pairs_four + takes, rel=1e-9)
+
+
 def test_equal_costs_on_p_ranks():
     """P ranks, equal episodes, no building: the time is the phases' ideal plus at most one episode each,
     plus the update on every rank and the collectives of the network model."""

@@ -114,6 +114,7 @@ WHAT_IFS = (
     ("+ test with the next samples: the code as it is", WhatIf(fold_test=True)),
     ("+ chunks of at least 16 episodes", WhatIf(fold_test=True, min_chunk=16)),
     ("the schedule alone: no fixed cost", WhatIf(fold_test=True, schedule_only=True)),
+    ("  and a lane loop with no cost of its own", WhatIf(fold_test=True, schedule_only=True, iteration_s=0.0)),
 )
 #: the same for a config whose test is a phase of its own (``normalize = 1``: the next samples need its statistics)
 WHAT_IFS_TEST_APART = (
@@ -121,6 +122,7 @@ WHAT_IFS_TEST_APART = (
     ("lanes run on across chunks: the code as it is", WhatIf()),
     ("+ chunks of at least 16 episodes", WhatIf(min_chunk=16)),
     ("the schedule alone: no fixed cost", WhatIf(schedule_only=True)),
+    ("  and a lane loop with no cost of its own", WhatIf(schedule_only=True, iteration_s=0.0)),
 )
 WHAT_IF_RANKS = (4, 16, 64, 256, 1024)
 

@@ -245,7 +245,9 @@ class WhatIf:
     0 (the phases' set-up, each chunk's Python but its take and its feed, which order the ranks' race for
     chunks, placing, the collectives, the update but its noise sum's share, choosing what to test, the
     checksum, the checkpoint): the episodes on the lanes and the pairs' building as the schedule deals them
-    out, the bound the fixed costs come on top of.
+    out, the bound the fixed costs come on top of; ``iteration_s``: the seconds of a lane-loop iteration
+    beside its busy lanes' (None: the fitted ``ChunkCost.iteration``; 0: a lane kernel whose loop costs
+    nothing but its lanes' steps, on one rank too).
     """
 
     min_chunk: int = 1
@@ -254,6 +256,7 @@ class WhatIf:
     streaming: bool = True
     fold_test: bool | None = None
     schedule_only: bool = False
+    iteration_s: float | None = None
 
 
 def _edges(meta: dict, ranks: int, cores_per_node: int, phase: int, min_chunk: int) -> list[np.ndarray]:
@@ -297,6 +300,8 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
     # the schedule alone: no set-up (the take and the feed stay: they order the ranks' race for chunks)
     setup = 0.0 if what.schedule_only else table.setup[phase]
     stream_s = 0.0 if what.schedule_only else table.stream_s
+    lanes = (table.streamed if what.iteration_s is None
+             else dataclasses.replace(table.streamed, iteration=float(what.iteration_s)))
     for node, group in enumerate(groups):
         edges = all_edges[node]
         gap_s, eval_s, hits = table.chunk_seconds(generation, ranks, per_node, node, phase, edges,
@@ -306,7 +311,7 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
             gap_s = np.array([table.fitted.pair * table.pairs(phase, int(lo), int(hi))
                               for lo, hi in zip(edges[:-1], edges[1:])])
         if what.streaming:
-            s = stream_node(edges, gap_s, table.steps(generation, phase), table.streamed, len(group), take_s,
+            s = stream_node(edges, gap_s, table.steps(generation, phase), lanes, len(group), take_s,
                             setup + stream_s, late_s if node == 0 else 0.0)
         else:
             s = schedule_node(edges, gap_s, eval_s, len(group), take_s, setup, late_s if node == 0 else 0.0)
