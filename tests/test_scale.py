@@ -264,6 +264,10 @@ def test_the_what_if_called_the_code_as_it_is_is_the_prediction(folds):
     plain = predict(costs, ranks=(1,) + WHAT_IF_RANKS, cores_per_node=(64,))
     assert rows[code] == {r["ranks"]: r["efficiency"] for r in plain["rows"] if r["ranks"] > 1}
     assert ("test with the next samples" in code) == folds
+    # the lane loop's what-if only for a lane kernel: a one-lane rollout's fit has no loop cost of its own
+    assert not any("lane loop" in name for name in rows)
+    costs["chunk_cost"][6] = costs["meta"]["lanes"] = 4
+    assert any("lane loop" in r["what"] for r in what_ifs(costs))
 
 
 def test_costs_round_trip(tmp_path):

@@ -129,10 +129,13 @@ WHAT_IF_RANKS = (4, 16, 64, 256, 1024)
 
 def what_ifs(costs: dict, clock: str = "cpu") -> list[dict]:
     """Efficiency at :data:`WHAT_IF_RANKS` (nodes of 64) under each of :data:`WHAT_IFS` (or
-    :data:`WHAT_IFS_TEST_APART`, as the measured config runs its test)."""
+    :data:`WHAT_IFS_TEST_APART`, as the measured config runs its test); the lane loop's what-if only for lane
+    kernels."""
     table = CostTable(costs, clock)
     rows = []
     for name, what in WHAT_IFS if folds_test(costs["meta"]) else WHAT_IFS_TEST_APART:
+        if what.iteration_s is not None and int(costs["meta"]["lanes"]) <= 1:
+            continue  # a rollout of one lane (Gymnasium's) has no lane loop: its fit splits a step's cost arbitrarily
         result = predict(costs, ranks=(1,) + WHAT_IF_RANKS, cores_per_node=(64,), clock=clock, what=what, table=table)
         rows.append({"what": name, "efficiency": {r["ranks"]: r["efficiency"] for r in result["rows"] if r["ranks"] > 1},
                      "limit": {r["ranks"]: r["limit"] for r in result["rows"] if r["ranks"] > 1}})

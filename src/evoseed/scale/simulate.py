@@ -300,8 +300,8 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
     # the schedule alone: no set-up (the take and the feed stay: they order the ranks' race for chunks)
     setup = 0.0 if what.schedule_only else table.setup[phase]
     stream_s = 0.0 if what.schedule_only else table.stream_s
-    lanes = (table.streamed if what.iteration_s is None
-             else dataclasses.replace(table.streamed, iteration=float(what.iteration_s)))
+    lane_cost = (table.streamed if what.iteration_s is None
+                 else dataclasses.replace(table.streamed, iteration=float(what.iteration_s)))
     for node, group in enumerate(groups):
         edges = all_edges[node]
         gap_s, eval_s, hits = table.chunk_seconds(generation, ranks, per_node, node, phase, edges,
@@ -311,7 +311,7 @@ def simulate_phase(table: CostTable, generation: int, phase: int, ranks: int, ne
             gap_s = np.array([table.fitted.pair * table.pairs(phase, int(lo), int(hi))
                               for lo, hi in zip(edges[:-1], edges[1:])])
         if what.streaming:
-            s = stream_node(edges, gap_s, table.steps(generation, phase), lanes, len(group), take_s,
+            s = stream_node(edges, gap_s, table.steps(generation, phase), lane_cost, len(group), take_s,
                             setup + stream_s, late_s if node == 0 else 0.0)
         else:
             s = schedule_node(edges, gap_s, eval_s, len(group), take_s, setup, late_s if node == 0 else 0.0)
