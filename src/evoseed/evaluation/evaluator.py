@@ -202,8 +202,7 @@ class Evaluator:
         runs no episode."""
         started = time.perf_counter()
         no_pairs = np.zeros(0, dtype=np.int64)
-        es.candidates([0], out=self._buffer[:2])
-        es.candidate_builder()(np.zeros(1, dtype=np.int64), self._buffer[:2])  # the chunks' way
+        es.candidate_builder()(np.zeros(1, dtype=np.int64), self._buffer[:2])  # the chunks' candidates
         noise_sum = es.noise.quantized_sum if self.noise_mode == "reduce" else es.noise.weighted_sum
         noise_sum(1, no_pairs, np.zeros(0))  # the update's, in this mode
         scratch, fitness = copy.deepcopy(es), np.zeros(es.popsize)  # the rest of the update, on a copy
