@@ -12,6 +12,9 @@ import numpy as np
 import pytest
 
 from evoseed.io.checkpoint import load_checkpoint
+from evoseed.io.lock import LOCK_NAME
+
+LOCK_PREFIX = LOCK_NAME.split("{")[0]
 
 from test_train import FILES, small_config
 
@@ -91,6 +94,20 @@ def outputs_equal(a, b, seed=1):
         np.testing.assert_array_equal(log_a[column], log_b[column])
 
 
+def assert_stop_lines(stderr: str, repeated: bool = False) -> None:
+    """What a stop prints: at once ``stopping after generation G``, then (for every signal after the
+    first, at most once: signals that come together may arrive as one) ``already stopping after
+    generation G``, and at the end ``stopped as asked after generation G`` with the ``--resume``
+    command: the same G."""
+    lines = stderr.strip().splitlines()
+    assert lines and lines[0].startswith("evoseed: stopping after generation "), stderr
+    generation = lines[0].split("generation ")[1].split(";")[0]
+    assert lines[-1].startswith(f"evoseed: stopped as asked after generation {generation};"), stderr
+    assert "continue with: evoseed train --resume" in lines[-1]
+    again = [f"evoseed: already stopping after generation {generation}"]
+    assert lines[1:-1] in ([], again) if repeated else lines[1:-1] == [], stderr
+
+
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("full")
@@ -110,8 +127,7 @@ def test_sigterm_mid_run_then_resume_is_bit_identical(tmp_path, uninterrupted, w
     run_.proc.send_signal(signal.SIGTERM)
     _, stderr = run_.finish()
     assert run_.proc.returncode == 128 + signal.SIGTERM, stderr
-    assert stderr.startswith("evoseed: stopped as asked after generation") and "--resume" in stderr
-    assert len(stderr.strip().splitlines()) == 1
+    assert_stop_lines(stderr)
     meta, _ = load_checkpoint(out / "checkpointS1.npz")
     assert not meta["finished"] and meta["generation"] >= generation
     proc = run("train", "--resume", out, "-q", "-w", resume_workers)
@@ -146,7 +162,7 @@ def test_repeated_stop_signals_keep_the_run(tmp_path, uninterrupted, signals, to
     assert run_.proc.returncode == 128 + signals[0], stderr
     stopped = [line for line in stderr.splitlines() if line.startswith("evoseed: stopped as asked")]
     assert len(stopped) == 1 and f"--resume {out}" in stopped[0], stderr
-    assert set(stderr.splitlines()) - set(stopped) <= {"evoseed: already stopping after the current generation"}
+    assert_stop_lines(stderr, repeated=True)
     assert not any(word in stdout + stderr for word in HYDRA_CHATTER), stdout[-500:] + stderr
     generation = run_.generations_done()
     meta, _ = load_checkpoint(out / "checkpointS1.npz")
@@ -164,10 +180,11 @@ def test_resume_of_a_finished_run_changes_nothing(tmp_path, uninterrupted):
     config, reference = uninterrupted
     out = tmp_path / "out"
     assert run("train", "-f", config, "-d", out, "--maxmsteps", 0.05, "-q").returncode == 0
-    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    results = lambda: {p.name: p.read_bytes() for p in out.iterdir() if not p.name.startswith(LOCK_PREFIX)}  # noqa: E731
+    before = results()
     proc = run("train", "--resume", out)
     assert proc.returncode == 0 and "already finished" in proc.stdout
-    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert results() == before  # the lock files name their last holder (evoseed.io.lock): no results
 
 
 def test_periodic_checkpoint_resumes_after_a_crash(tmp_path, uninterrupted):
@@ -256,7 +273,7 @@ def test_sigint_to_the_whole_process_group_stops_cleanly(tmp_path, uninterrupted
     os.killpg(run_.proc.pid, signal.SIGINT)
     _, stderr = run_.finish()
     assert run_.proc.returncode == 128 + signal.SIGINT, stderr
-    assert stderr.startswith("evoseed: stopped as asked") and len(stderr.strip().splitlines()) == 1
+    assert_stop_lines(stderr)
     assert (out / "statS1.npy").exists() and not load_checkpoint(out / "checkpointS1.npz")[0]["finished"]
 
 

@@ -17,12 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from evoseed.config import Config, load_config, override_budget
+from evoseed.config import Config, load_config, override_budget, parse_config
 from evoseed.errors import EvoseedError, StopRequested
 from evoseed.es.registry import make_strategy
 from evoseed.evaluation import Evaluator, PhaseTimes, resolve_noise_mode
 from evoseed.faults import FaultInjection
+from evoseed.io.lock import RunLock
 from evoseed.io.run_folder import RunFolder
+from evoseed.memory import check_memory
 from evoseed.parallel.agreement import check_same_state, on_every_rank
 from evoseed.policies.normalization import ObservationStatistics
 from evoseed.record import GenerationRecord, LogArray, steps_per_second
@@ -75,6 +77,7 @@ class Run:
         self.stop = stop or StopRequest()
         self.elapsed_before = 0.0  # seconds of earlier sessions of this run (resume)
         self._next_samples = None  # the next generation's samples, run with this one's test
+        self._carried_seconds = 0.0  # the share of the time of this one's test phase that was theirs
         # normalize = 1: the observation statistics, and the (mean, std) each best was evaluated with
         self.obs_stats = ObservationStatistics(task.ninputs) if task.network.normalize else None
         self.norms: dict[str, np.ndarray] = {}
@@ -127,22 +130,28 @@ class Run:
     # -- one generation --------------------------------------------------------------------------
 
     def generation(self) -> tuple[GenerationRecord, bool]:
-        """Run the next generation; returns its record and whether the ranks agreed to stop after it."""
+        """Run the next generation; returns its record and whether the ranks agreed to stop after it.
+
+        Its seconds are its own work's: a phase that runs this generation's test with the next one's
+        samples shares its time between the two by their steps (:meth:`Evaluator.test_and_next_samples`)."""
         es, state = self.es, self.es.state
         start = time.perf_counter()
         if self.fault is not None:
             self.fault.maybe_strike(self.comm.rank, state)
+        g = state.generation + 1
         steps_before = state.steps
         if self.obs_stats is not None:  # this generation's normalisation, from the episodes of the ones before
             self.task.network.set_normalization(*self.obs_stats.mean_std())
         bests = (state.best_params, state.best_gen_params)
+        tested = self.evaluator.nttrials > 0
         samples, self._next_samples = self._next_samples, None  # run with the previous generation's test
-        if samples is None:
-            samples = self.evaluator.samples_and_centroid(es, stop=self.stop.pending)
+        carried_in, carried_out = self._carried_seconds, 0.0
+        self._carried_seconds = 0.0
+        if samples is None:  # a stop read here ends the run after g; once read, after g's last phase
+            samples = self.evaluator.samples_and_centroid(es, stop=lambda: self.stop.read(g if tested else g + 1))
         stop = samples.stop_requested
         state.steps += samples.steps
         times, rank_seconds = samples.times, [samples.rank_seconds]
-        tested = self.evaluator.nttrials > 0
         if tested:  # chosen before the update moves the centroid
             x_gen = np.array(es.generalisation_candidate(samples.fitness, samples.centroid_fitness), dtype=np.float64)
         t_update = time.perf_counter()
@@ -150,13 +159,20 @@ class Run:
         info = es.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, noise_sum=noise_sum)
         update_s = time.perf_counter() - t_update - noise_times.comm  # the noise sum included (issue 15's columns)
         if tested:
+            read_stop = lambda: self.stop.read(g + 1)  # noqa: E731 - the test is g's last phase
             if self._next_generation_certain():
-                test, self._next_samples = self.evaluator.test_and_next_samples(x_gen, es, stop=self.stop.pending)
-                stop = stop or self._next_samples.stop_requested
-                if stop:
-                    self._next_samples = None  # the run stops after this generation: a resume runs them again
+                t_phase = time.perf_counter()
+                test, following = self.evaluator.test_and_next_samples(x_gen, es, stop=read_stop)
+                stop = stop or following.stop_requested
+                if stop:  # the run stops after this generation: a resume runs them again; their time was spent here
+                    times, rank_seconds = times + following.times, rank_seconds + [following.rank_seconds]
+                else:
+                    self._next_samples = following
+                    both = following.steps + test.steps
+                    carried_out = (time.perf_counter() - t_phase) * (following.steps / both if both else 0.0)
             else:
-                test = self.evaluator.generalisation(x_gen, state.generation)
+                test = self.evaluator.generalisation(x_gen, state.generation, stop=read_stop)
+                stop = stop or test.stop_requested
             state.steps += test.steps
             times, rank_seconds = times + test.times, rank_seconds + [test.rank_seconds]
             es.update_best_generalisation(test.fitness, x_gen)
@@ -175,10 +191,12 @@ class Run:
             generation=state.generation, steps=state.steps, best_fitness=state.best_fitness,
             best_generalisation=state.best_gen_fitness, mean_sample_fitness=info["mean_fitness"],
             centroid_fitness=samples.centroid_fitness, best_sample_fitness=info["best_sample_fitness"],
-            seconds=end - start, noise_s=times.noise, evaluate_s=times.evaluate, wait_s=times.wait,
+            seconds=end - start - carried_out + carried_in, noise_s=times.noise, evaluate_s=times.evaluate,
+            wait_s=times.wait,
             comm_s=times.comm, update_s=update_s,
             idle_share=_idle_share(*rank_seconds), nan_fitness=info["nan_count"],
             generation_steps=state.steps - steps_before, tested=tested)
+        self._carried_seconds = carried_out
         self.records.append(record)
         self.log.append(record)
         for k in ("noise", "evaluate", "wait", "comm", "update"):
@@ -216,6 +234,7 @@ class Run:
             population = f"{a.pairs} pairs" if a.algo == "Salimans" else f"{a.algo}, population {a.pairs}"
             self.out(f"seed {self.seed}: {self.task.name}, {self.task.nparams} parameters, {population}, "
                      f"budget {self.max_steps} steps, {self.comm.size} rank(s), noise mode {self.noise_mode}{resumed}")
+        self.stop.after = self.es.state.generation + 1  # what a stop asked during the start-up ends after
         # start-up (loading the compiled code) stays out of the generations' figures, reported apart
         self.total_timings["start-up"] = self.total_timings.get("start-up", 0.0) + self.evaluator.warm_up(self.es)
         try:
@@ -276,16 +295,29 @@ class Run:
 
 def _setup(config_path: str | None, folder: RunFolder, comm, maxmsteps: float | None, resume: bool,
            seed: int, replications: int, max_generations: int | None,
-           overwrite: bool = False) -> tuple[Config, Task, dict]:
-    """Load and check everything before the first generation; returns (config, task, manifest)."""
+           overwrite: bool = False) -> tuple[Config, Task, dict, RunLock | None]:
+    """Load and check everything before the first generation, then (rank 0) lock the folder's seeds and
+    write the manifest; returns (config, task, manifest, the lock on rank 0).
+
+    Every refusal comes before anything is written: a bad config, a run that needs more memory than the
+    machine has, a resume whose seed has results but no checkpoint. The checks that depend on what the
+    folder holds are made again once the lock is held: a run started at the same instant has had no
+    chance to write in between."""
+    restored_config = None
     if resume:
         manifest = folder.read_manifest()
+        saved_text, from_checkpoint = folder.saved_config_text(manifest)
         saved_config = folder.saved_config_path(manifest)
-        config = load_config(config_path or saved_config)
+        if config_path is None and from_checkpoint:
+            config = parse_config(saved_text, source=str(saved_config))
+        else:
+            config = load_config(config_path or saved_config)
         if config_path is not None:  # a changed config may only change what does not alter the run
             from evoseed.io.checkpoint import check_compatible
 
-            check_compatible(folder.path, saved_config.read_text(), config)
+            check_compatible(folder.path, saved_text, config)
+        if from_checkpoint:
+            restored_config = saved_text
         budget = maxmsteps if maxmsteps is not None else manifest.get("maxmsteps")
         config = override_budget(config, budget)
         manifest = dict(manifest, maxmsteps=budget,
@@ -300,16 +332,42 @@ def _setup(config_path: str | None, folder: RunFolder, comm, maxmsteps: float | 
         manifest = {"config": Path(config.path).name, "seed": seed, "replications": replications,
                     "maxmsteps": maxmsteps, "max_generations": max_generations}
     task = Task(config)  # validates the environment and the network now, not mid-run
-    if resume:  # every checkpoint must fit before anything is written
-        for r in range(int(manifest["replications"])):
-            folder.read_checkpoint(int(manifest["seed"]) + r, config, task.nparams)
+    check_memory(config, task.nparams, comm.size)
+    seeds = range(int(manifest["seed"]), int(manifest["seed"]) + int(manifest["replications"]))
+
+    def check_folder() -> bool:
+        """Refuse what the folder holds now; True if a resume has nothing left to run."""
+        finished = resume
+        if resume:  # every seed must continue from its checkpoint, which must fit
+            cap = manifest.get("max_generations")
+            for s in seeds:
+                folder.refuse_resume_without_checkpoint(s, manifest["config"])
+                loaded = folder.read_checkpoint(s, config, task.nparams)
+                finished = finished and loaded is not None and (
+                    loaded[0]["steps"] >= config.adapt.maxsteps_total or (cap is not None and loaded[0]["generation"] >= cap))
+        elif not overwrite:
+            folder.refuse_to_overwrite(seed, replications)
+        return finished
+
+    check_folder()
     manifest = dict(manifest, workers=comm.size)  # what a plain --resume starts again
+    lock = None
     if comm.rank == 0:
         folder.create()
-        if not resume:
-            folder.copy_config(config)
-        folder.write_manifest(manifest)
-    return config, task, manifest
+        lock = RunLock(folder.path, seeds).acquire()
+        try:
+            nothing_to_run = check_folder()
+            folder.remove_temporary_files(seeds)
+            if restored_config is not None:
+                folder.restore_config(manifest, restored_config)
+            elif not resume:
+                folder.copy_config(config)
+            if not nothing_to_run:  # a resume of a finished run changes nothing
+                folder.write_manifest(manifest)
+        except BaseException:
+            lock.release()
+            raise
+    return config, task, manifest, lock
 
 
 def _resume_seed(run: Run, comm, out) -> bool:
@@ -338,14 +396,14 @@ def train(config_path: str | None, seed: int = 1, replications: int = 1, outdir:
 
         comm = get_communicator()
     folder = RunFolder(outdir)
-    config, task, manifest = on_every_rank(comm, lambda: _setup(config_path, folder, comm, maxmsteps, resume, seed,
-                                                                replications, max_generations, overwrite))
+    config, task, manifest, lock = on_every_rank(comm, lambda: _setup(config_path, folder, comm, maxmsteps, resume,
+                                                                      seed, replications, max_generations, overwrite))
     first_seed, replications = int(manifest["seed"]), int(manifest["replications"])
     max_generations = manifest.get("max_generations")
 
     summaries = []
     try:
-        with StopRequest() as stop:
+        with StopRequest(announce=comm.rank == 0) as stop:
             for r in range(replications):
                 run = Run(config, first_seed + r, folder, comm, task, quiet=quiet, out=out,
                           max_generations=max_generations, stop=stop)
@@ -367,6 +425,9 @@ def train(config_path: str | None, seed: int = 1, replications: int = 1, outdir:
         else:
             message = f"evoseed: rank {comm.rank}: unexpected error:\n{traceback.format_exc()}"
         comm.abort(message, getattr(err, "exit_code", 1))
+    finally:
+        if lock is not None:
+            lock.release()
     return summaries
 
 

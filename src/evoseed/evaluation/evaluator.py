@@ -29,6 +29,7 @@ from __future__ import annotations
 import copy
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -125,6 +126,7 @@ class TestResults:
     times: PhaseTimes
     rank_seconds: np.ndarray
     stats: np.ndarray
+    stop_requested: bool = False  # some rank was asked to stop: all stop after this generation
 
 
 class Evaluator:
@@ -274,11 +276,11 @@ class Evaluator:
         return SampleResults(means[:-1], float(means[-1]), phase.steps, phase.times, phase.rank_seconds, phase.stop,
                              stats)
 
-    def samples_and_centroid(self, es, stop: bool = False) -> SampleResults:
+    def samples_and_centroid(self, es, stop: Callable[[], bool] | bool = False) -> SampleResults:
         """Fitness of all 2B candidates and of the centroid of the generation about to run.
 
-        ``stop`` (this rank received a stop signal) travels with the results, so that every rank
-        learns of it in the same generation and they all stop together.
+        ``stop`` (whether this rank received a stop signal, read at the phase's end) travels with the
+        results, so that every rank learns of it in the same generation and they all stop together.
         """
         generation = es.state.generation + 1
         centroid_conditions = self._centroid_conditions(generation)
@@ -293,23 +295,28 @@ class Evaluator:
 
     # -- the generalisation test ------------------------------------------------------------------
 
-    def generalisation(self, params_n: np.ndarray, generation: int) -> TestResults:
-        """Mean return of ``params_n`` over the generalisation episodes of ``generation``."""
+    def generalisation(self, params_n: np.ndarray, generation: int,
+                       stop: Callable[[], bool] | bool = False) -> TestResults:
+        """Mean return of ``params_n`` over the generalisation episodes of ``generation`` (and whether a
+        rank was asked to stop: ``stop``, as for :meth:`samples_and_centroid`)."""
         collect = self.collecting(generation, 1, self.nttrials)
         params = np.asarray(params_n, dtype=np.float64)[None, :]
         stream = self._stream(self.nttrials, collect)
         phase = run_phase(self.comm, self.test_chunks, self.taker, lambda lo, hi: self._feed_test(stream, params, lo, hi),
-                          stream, collect=collect, width=self.stats_width, first=self.deferred())
-        return TestResults(float(phase.means[0]), phase.steps, phase.times, phase.rank_seconds, phase.stats)
+                          stream, stop, collect=collect, width=self.stats_width, first=self.deferred())
+        return TestResults(float(phase.means[0]), phase.steps, phase.times, phase.rank_seconds, phase.stats, phase.stop)
 
     # -- both in one phase --------------------------------------------------------------------------
 
-    def test_and_next_samples(self, params_n: np.ndarray, es, stop: bool = False) -> tuple[TestResults, SampleResults]:
+    def test_and_next_samples(self, params_n: np.ndarray, es,
+                              stop: Callable[[], bool] | bool = False) -> tuple[TestResults, SampleResults]:
         """The generalisation test of ``params_n`` (the generation just updated, ``es.state.generation``)
         and the next generation's samples and centroid, in one phase: its items are the samples', then
         the test's, in one stream, so the lanes run full across both and the ranks meet once. Only
         without ``normalize`` (the next samples would need the test's statistics first). Every return
-        is the one the two phases give apart; the times are the whole phase's, in the test's results."""
+        is the one the two phases give apart; the phase's times are shared out between the two by their
+        steps (the test's share in its results, the rest in the samples'), so that each generation's
+        figures count the work done for it."""
         assert not self.normalize
         generation = es.state.generation + 1
         centroid_conditions = self._centroid_conditions(generation)
@@ -329,9 +336,11 @@ class Evaluator:
         phase = run_phase(self.comm, self.folded_chunks, self.taker, feed, stream, stop, split=split,
                           first=self.deferred())
         no_stats = np.zeros((0, self.stats_width))
-        test = TestResults(float(phase.means[-1]), phase.later_steps, phase.times, phase.rank_seconds, no_stats)
+        share = phase.later_steps / phase.steps if phase.steps else 1.0
+        test = TestResults(float(phase.means[-1]), phase.later_steps, phase.times.scaled(share),
+                           phase.rank_seconds * share, no_stats)
         samples = self._sample_results(phase, phase.means[:-1], no_stats)
-        samples.times, samples.rank_seconds = PhaseTimes(), np.zeros(phase.rank_seconds.size)
+        samples.times, samples.rank_seconds = phase.times.scaled(1.0 - share), phase.rank_seconds * (1.0 - share)
         return test, samples
 
     # -- the update's noise sum -------------------------------------------------------------------

@@ -30,6 +30,11 @@ class PhaseTimes:
     def __add__(self, other: PhaseTimes) -> PhaseTimes:
         return PhaseTimes(*(getattr(self, f.name) + getattr(other, f.name) for f in fields(self)))
 
+    def scaled(self, share: float) -> PhaseTimes:
+        """``share`` of every figure: the part of a phase that two generations share (the test of one,
+        the samples of the next) that falls to one of them."""
+        return PhaseTimes(*(getattr(self, f.name) * share for f in fields(self)))
+
 
 @dataclass
 class PhaseResult:
@@ -48,13 +53,16 @@ class PhaseResult:
 FeedChunk = Callable[[int, int], float]
 
 
-def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChunk, stream, stop: bool = False,
+def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChunk, stream,
+              stop: Callable[[], bool] | bool = False,
               collect: np.ndarray | None = None, width: int = 0, split: int | None = None,
               first: Callable[[], None] | None = None) -> PhaseResult:
     """Take chunks until the node's are gone, feeding each to ``stream`` (an
     :class:`evoseed.rollouts.ItemStream` of the phase's items), finish it, then exchange reports and
     place every return (and every statistics row of the items ``collect`` flags, rows ``width``
     wide) in item order. With ``split``, the steps of items ``split`` on are counted apart.
+    ``stop``: whether this rank was asked to stop, read once its work is done (a callable), so that a
+    stop asked while the phase ran is agreed at its end.
     ``first``: work this rank does before it takes a chunk (rank 0's checkpoint), while the node's
     other ranks take its share; counted in its compute seconds, not in its evaluation time."""
     t0 = time.perf_counter()
@@ -71,7 +79,7 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
     flags, row_of, collecting = chunks.collecting(collect)
     split = chunks.items if split is None else split
     message = own_message(chunks.edges[node], np.asarray(done, dtype=np.int64), split, all_returns, all_steps, flags,
-                          row_of, all_stats, stop)
+                          row_of, all_stats, stop() if callable(stop) else stop)
     t1 = time.perf_counter()
     message[SECONDS_AT] = t1 - t0
     gathered, sizes = comm.allgather_sized(message)

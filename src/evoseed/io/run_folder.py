@@ -12,6 +12,7 @@ A folder may hold several seeds' runs, as in evorobotpy.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,11 @@ from evoseed.record import LOG_FIELDS, GenerationRecord, csv_text, stats_array
 MANIFEST = "evoseed-run.json"
 #: files of seed s that say a run of that seed is in a folder (evorobotpy's, and the checkpoint)
 RUN_FILES = ("checkpointS{s}.npz", "statS{s}.npy", "bestgS{s}.npy", "S{s}.fit")
+#: every file of seed s a run writes, but the checkpoint (what a resume without one would replace)
+RESULT_FILES = ("statS{s}.npy", "bestgS{s}.npy", "bestS{s}.npy", "centroidS{s}.npy", "S{s}.fit", "S{s}.csv")
+#: a temporary file :func:`evoseed.io.files.atomic_output` makes for one of seed s's files
+_TEMPORARY = re.compile(r"\.(?:checkpointS|statS|bestgS|bestS|centroidS|S)(\d+)(?:G\d+[mvn]?)?\.[A-Za-z0-9_]{8}"
+                        r"\.(?:npz|npy|csv|fit)")
 
 
 class RunFolder:
@@ -50,6 +56,17 @@ class RunFolder:
                                f"continue it with --resume {self.path}, write to another folder with -d, or "
                                f"replace it with --overwrite")
 
+    def remove_temporary_files(self, seeds: range) -> list[str]:
+        """Remove the temporary files a run of these seeds left when it was killed mid-write (its
+        lock held: no run of them is writing now); returns their names."""
+        removed = []
+        for path in self.path.glob(".*"):
+            match = _TEMPORARY.fullmatch(path.name)
+            if match and int(match.group(1)) in seeds and path.is_file():
+                path.unlink(missing_ok=True)
+                removed.append(path.name)
+        return sorted(removed)
+
     def copy_config(self, config: Config) -> None:
         """Put the config used next to the results (the original bytes, comments included)."""
         source = Path(config.path)
@@ -57,6 +74,12 @@ class RunFolder:
         if target.exists() and target.samefile(source):
             return
         write_bytes_atomic(target, source.read_bytes())
+
+    def restore_config(self, manifest: dict, text: str) -> None:
+        """Put back the config copy a checkpoint held (the user removed the folder's), saying so."""
+        target = self.saved_config_path(manifest)
+        write_text_atomic(target, text)
+        print(f"evoseed: {target} was gone; put back from the run's checkpoint", flush=True)
 
     # -- the manifest --------------------------------------------------------------------------
 
@@ -132,6 +155,34 @@ class RunFolder:
         log = np.asarray(log, dtype=np.float64).reshape(-1, len(LOG_FIELDS))
         save_checkpoint(self.checkpoint_path(seed), meta, dict(arrays, log=log, **(extra or {})))
 
+    def refuse_resume_without_checkpoint(self, seed: int, config_name: str) -> None:
+        """A resume must not start over a seed that has results but no checkpoint to continue from
+        (it would replace them): refuse, saying what is there and what the user can do."""
+        if self.checkpoint_path(seed).exists():
+            return
+        found = [name.format(s=seed) for name in RESULT_FILES if (self.path / name.format(s=seed)).is_file()]
+        if not found:
+            return  # a seed of -n that had not started: it starts now
+        generations = _generations_in(self.path / f"statS{seed}.npy")
+        held = f"{', '.join(found)}{f'; {generations}' if generations else ''}"
+        raise CheckpointError(
+            f"--resume {self.path}: seed {seed} has results ({held}) but no checkpointS{seed}.npz to continue from; "
+            f"nothing was changed. Put the checkpoint back, or start seed {seed} over with: evoseed train -f "
+            f"{self.path / config_name} -s {seed} -d {self.path} --overwrite")
+
+    def saved_config_text(self, manifest: dict) -> tuple[str, bool]:
+        """The text of the run's config, and whether it came from a checkpoint: the folder's copy, or
+        if that is gone, the copy every checkpoint holds (the first seed's that has one)."""
+        copy = self.saved_config_path(manifest)
+        if copy.is_file():
+            return copy.read_text(), False
+        first, count = int(manifest["seed"]), int(manifest["replications"])
+        for seed in range(first, first + count):
+            if self.checkpoint_path(seed).exists():
+                return load_checkpoint(self.checkpoint_path(seed))[0]["config_ini"], True
+        raise CheckpointError(f"--resume {self.path}: its config copy {manifest['config']} is gone and no checkpoint "
+                              f"holds the config; put the config back as {copy}")
+
     def read_checkpoint(self, seed: int, config: Config, nparams: int) -> tuple[dict, dict] | None:
         """(meta, arrays) of seed ``seed``'s checkpoint if there is one, checked to fit ``config``
         (same run-defining keys, named if not; same number of parameters); None if there is none."""
@@ -144,3 +195,14 @@ class RunFolder:
             raise CheckpointError(f"{path}: holds {arrays['centroid'].size} parameters; the config's network has "
                                   f"{nparams}")
         return meta, arrays
+
+
+def _generations_in(stat_file: Path) -> str:
+    """``statS<s>.npy: N generations`` if that file is readable, else an empty string."""
+    from evoseed.io.files import load_stats
+
+    try:
+        generations = load_stats(stat_file).shape[0]
+    except EvoseedError:
+        return ""
+    return f"{stat_file.name} holds {generations} generations"
