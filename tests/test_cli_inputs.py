@@ -33,6 +33,7 @@ from hypothesis import strategies as st
 from evoseed.cli import main
 from evoseed.config import AdaptConfig, PolicyConfig, load_config
 from evoseed.errors import EvoseedError
+from evoseed.io.checkpoint import load_checkpoint
 
 from conftest import CONFIG, REFERENCE_DIR
 
@@ -588,7 +589,8 @@ def test_output_file_name_taken_by_a_folder(capsys, tmp_path, blocked):
     (out / blocked).mkdir(parents=True)
     assert_refused(cli(capsys, "train", "-f", config, "-d", out, "-q", "--max-generations", 1), out / blocked,
                    "cannot write")
-    assert not [p for p in out.iterdir() if p.name.endswith(".tmp") or p.name.startswith(".")]
+    assert not [p for p in out.iterdir() if p.name.endswith(".tmp")  # no temporary file (the run's lock stays)
+                or p.name.startswith(".") and not p.name.startswith(".evoseed-lock")]
 
 
 @PROPERTY
@@ -723,8 +725,11 @@ def test_resume_with_an_unreadable_manifest(capsys, tmp_path, finished_run):
     run = copy_run(finished_run, tmp_path)
     (run / "evoseed-run.json").write_text("{not json")
     assert_refused(cli(capsys, "train", "--resume", run), run / "evoseed-run.json")
+    # a manifest naming a config copy that is gone: the checkpoint holds the config, and puts it back
     (run / "evoseed-run.json").write_text(json.dumps({"config": "gone.ini", "seed": 1, "replications": 1}))
-    assert_refused(cli(capsys, "train", "--resume", run), "gone.ini", "no such file")
+    code, out, err, _ = cli(capsys, "train", "--resume", run)
+    assert code == 0 and "gone.ini was gone; put back from the run's checkpoint" in out, err
+    assert (run / "gone.ini").read_text() == load_checkpoint(run / "checkpointS1.npz")[0]["config_ini"]
 
 
 # A changed key that alters the run, and a value for it (the small config's own in SMALL_INI).

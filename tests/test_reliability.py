@@ -14,8 +14,6 @@ import pytest
 
 from evoseed.config import load_config
 from evoseed.io.checkpoint import load_checkpoint
-from evoseed.io.lock import FolderInUse, RunLock
-from evoseed.memory import run_bytes
 
 from test_resume import Watched, outputs_equal, run
 from test_train import small_config
@@ -112,6 +110,8 @@ def test_resume_without_config_copy_or_checkpoint_refuses(tmp_path, finished):
 def test_a_lock_is_exclusive_and_names_its_holder(tmp_path):
     import socket
 
+    from evoseed.io.lock import FolderInUse, RunLock
+
     held = RunLock(tmp_path, range(1, 3)).acquire()
     try:
         with pytest.raises(FolderInUse, match=f"seed 2 is being run there now by evoseed \\(pid {os.getpid()} on "
@@ -180,6 +180,8 @@ def test_a_run_that_cannot_fit_in_memory_is_refused_before_anything_is_written(t
 def test_the_memory_estimate_follows_the_population_and_the_matrices(tmp_path):
     """The estimate grows with the episodes a generation (about 100 bytes each, measured) and, for
     CMA-ES, with the square of the parameter count."""
+    from evoseed.memory import run_bytes
+
     small = load_config(small_config(tmp_path, pairs=1_000_000))  # both at the candidate buffer's cap
     large = load_config(small_config(tmp_path, pairs=2_000_000, name="large.ini"))
     per_item = (run_bytes(large, 100) - run_bytes(small, 100)) / (2 * 1_000_000 * large.policy.ntrials)
@@ -222,3 +224,37 @@ def test_every_generation_counts_its_own_seconds(tmp_path):
     rate = np.diff(log["steps"], prepend=0) / log["seconds"]
     assert np.all(log["seconds"] > 0)
     assert rate.max() < 5 * np.median(rate), rate[-5:]
+
+
+@pytest.mark.parametrize("key,value,words", [("action_noise", "1", ["[POLICY] action_noise = 1", "double pole"]),
+                                             ("winit", "1", ["[POLICY] winit = 1", "LSTM"]),
+                                             ("winit", "2", ["[POLICY] winit = 2", "LSTM"])])
+def test_keys_the_double_pole_lstm_does_not_take_are_refused(tmp_path, capsys, key, value, words):
+    from evoseed.cli import main
+
+    config = small_config(tmp_path)
+    config.write_text(config.read_text().replace("[POLICY]\n", f"[POLICY]\n{key} = {value}\n"))
+    assert main(["train", "-f", str(config), "-d", str(tmp_path / "out"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_genotype_without_its_normalisation_is_refused_naming_what_it_needs(tmp_path, capsys):
+    """With ``normalize = 1`` a genotype file holds the parameters, then the observation's means and
+    standard deviations (evorobotpy's layout): a file of the parameters alone is refused, saying so."""
+    from evoseed.cli import main
+    from evoseed.config import load_config
+    from evoseed.task import Task
+
+    config = small_config(tmp_path)
+    config.write_text(config.read_text().replace("[POLICY]\n", "[POLICY]\nnormalize = 1\n"))
+    task = Task(load_config(config))
+    genotype = tmp_path / "g.npy"
+    np.save(genotype, np.zeros(task.nparams))
+    assert main(["test", "-f", str(config), "-t", str(genotype)]) == 2
+    err = capsys.readouterr().err
+    n = task.ninputs
+    assert len(err.splitlines()) == 1 and f"genotype has shape ({task.nparams},)" in err
+    assert (f"needs {task.nparams + 2 * n} values: {task.nparams} parameters, then the {n} means and {n} standard "
+            f"deviations of the observation (normalize = 1)") in err
