@@ -17,19 +17,18 @@ from hypothesis import strategies as st
 
 from test_cli_inputs import GENOTYPE, LINE_BREAKS, SMALL_INI, _wide_terminal_and_no_launch, cli  # noqa: F401
 
-FUZZ = settings(max_examples=60, deadline=None,
+FUZZ = settings(max_examples=100, deadline=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 KEYS = ["environment", "maxmsteps", "sampleSize", "sameenvcond", "ntrials", "nttrials", "maxsteps", "nhiddens",
         "bias", "architecture", "afunction", "stepsize", "noiseStdDev", "normalize", "algo", "saveeachg"]
 TEXT = st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters=LINE_BREAKS + "\x00"), max_size=12)
 NUMBER = st.one_of(st.integers(-10**12, 10**12).map(str), st.floats(allow_nan=True).map(str),
-                   st.sampled_from(["0", "1", "2", "-1", "1e300", "nan", "inf", "", "0x10", "1_000"]))
+                   st.sampled_from(["0", "1", "2", "-1", "1e300", "nan", "inf", "", "0x10", "1_000", "100000000000"]))
 
 
 def small_enough(config) -> bool:
-    """Whether a valid drawn config's generation is small (a refused one always is): no example may
-    run for minutes."""
+    """Whether a drawn config is refused or its generation is small: no example may run for minutes."""
     from evoseed.config import load_config
     from evoseed.errors import EvoseedError
 
@@ -37,7 +36,10 @@ def small_enough(config) -> bool:
         c = load_config(config)
     except EvoseedError:
         return True
-    return c.adapt.pairs * c.policy.ntrials <= 10**4 and c.policy.nttrials <= 100 and c.policy.maxsteps <= 10**4
+    episodes = c.adapt.pairs * c.policy.ntrials
+    if episodes >= 10**11:  # far beyond any machine's memory: refused at once
+        return True
+    return episodes <= 10**4 and c.policy.nttrials <= 100 and c.policy.maxsteps <= 10**4
 
 
 def folder_state(path):
@@ -64,7 +66,11 @@ def config_text(draw):
     if draw(st.integers(0, 9)) == 0:
         return draw(st.text(max_size=200))
     lines = SMALL_INI.splitlines()
-    for _ in range(draw(st.integers(1, 3))):
+    if draw(st.integers(0, 4)) == 0:  # sizes no machine holds (a run's arrays: numpy's MemoryError before)
+        key = draw(st.sampled_from(["sampleSize", "ntrials"]))
+        lines = [f"{key} = {draw(st.integers(10**11, 10**15))}" if line.startswith(f"{key} =") else line
+                 for line in lines]
+    for _ in range(draw(st.integers(0, 3))):
         key, what = draw(st.sampled_from(KEYS)), draw(st.sampled_from(["set", "drop", "text"]))
         lines = [line for line in lines if not line.startswith(f"{key} =")]
         if what != "drop":
@@ -93,14 +99,15 @@ def genotype_bytes(draw):
 
 
 def words(root, config, earlier, genotype):
-    """What an argument may be: options, values, and paths of every kind."""
-    return st.one_of(
-        st.sampled_from(["-f", "-t", "-d", "-s", "-n", "-q", "--maxmsteps", "--max-generations", "--episodes", "--seed",
-                         "--json", "--reference", "--out", "--log-x", "-w", "1", "-1", "0", "nan", "1e9", "--"]),
-        st.sampled_from([str(config), str(earlier), str(genotype), str(earlier / "statS1.npy"),
-                         str(earlier / "bestgS1.npy"), str(root / "missing.ini"), str(root), str(root / "fresh"),
-                         str(root / "out.png")]),
-        NUMBER, TEXT)
+    """An option and its value (good or bad, paths of every kind), now and then a flag or a stray word."""
+    value = st.one_of(NUMBER, TEXT, st.sampled_from([
+        str(config), str(earlier), str(genotype), str(earlier / "statS1.npy"), str(earlier / "bestgS1.npy"),
+        str(root / "missing.ini"), str(root), str(root / "out.png")]))
+    option = st.sampled_from(["-s", "--maxmsteps", "--max-generations", "--episodes", "--seed", "--out",
+                              "--reference", "-t", "-f", "-d"])
+    flag = st.sampled_from(["-q", "--json", "--log-x", "--reference", "--"])
+    pair = st.tuples(option, value)
+    return st.one_of(pair, pair, pair, st.tuples(flag), st.tuples(value)).map(list)
 
 
 @FUZZ
@@ -114,18 +121,22 @@ def test_random_commands_end_in_0_or_2_without_a_traceback_and_keep_earlier_resu
     genotype = root / "drawn.npy"
     genotype.write_bytes(data.draw(genotype_bytes(), "genotype"))
     command = data.draw(st.sampled_from(["train", "test", "plot", "resume"]), "command")
-    argv = data.draw(st.lists(words(root, data.draw(st.sampled_from([config, good_config])), folder, genotype),
-                              max_size=8), "argv")
+    chosen = data.draw(st.sampled_from([config, good_config]), "config file")
+    fresh = root / f"fresh{data.draw(st.integers(0, 10**9))}"
+    maybe = lambda *words: list(words) if data.draw(st.integers(0, 4)) < 4 else []  # noqa: E731 - most of the time
+    extra = sum(data.draw(st.lists(words(root, chosen, folder, genotype), max_size=3), "words"), [])
     if command == "resume":  # budgets at most the finished run's: nothing to continue
-        argv = ["train", *[w for w in argv if w not in ("--maxmsteps", "--max-generations", "-f", "-w")],
-                "--resume", str(folder)]
+        argv = ["train", "--resume", str(folder), *[w for w in extra if w not in ("--maxmsteps", "--max-generations", "-w")]]
     elif command == "train":  # one generation of at most one seed; into the earlier folder, its seed
-        argv = ["train", *[w for w in argv if w not in ("-w", "-n")], "--max-generations", "1", "--maxmsteps",
-                "0.001", *(["-s", "1"] if str(folder) in argv else [])]
+        target = data.draw(st.sampled_from([fresh, folder]))
+        argv = ["train", *maybe("-f", str(chosen)), "-d", str(target), *[w for w in extra if w not in ("-w", "-n")],
+                "--max-generations", "1", "--maxmsteps", "0.001", *(["-s", "1"] if target == folder else [])]
     elif command == "test":
-        argv = ["test", *[w for w in argv if w != "--episodes"]]
-    elif command == "plot":
-        argv = ["plot", *argv, "--out", str(root / "curves.png")]
+        argv = ["test", *maybe("-f", str(chosen)), *maybe("-t", str(genotype)),
+                *[w for w in extra if w != "--episodes"]]
+    else:
+        argv = ["plot", "-d", str(data.draw(st.sampled_from([folder, root, fresh]))), *extra,
+                "--out", str(root / "curves.png")]
     code, _, err, usage = cli(capsys, *argv)
     assert code in (0, 2), (argv, code, err)
     assert "Traceback" not in err, (argv, err)

@@ -217,9 +217,9 @@ def test_every_generation_counts_its_own_seconds(tmp_path):
     """A phase runs one generation's test with the next one's samples; its time is shared out by steps.
     Before: the generation after the last such phase showed its steps in almost no time (0.01 s,
     30.8 Msteps/s where the others showed about 3)."""
-    config = small_config(tmp_path, pairs=40)
+    config = small_config(tmp_path, pairs=200)  # the samples' steps many times the test's
     out = tmp_path / "out"
-    assert run("train", "-f", config, "-d", out, "--maxmsteps", 0.4, "-q").returncode == 0
+    assert run("train", "-f", config, "-d", out, "--maxmsteps", 0.8, "-q").returncode == 0
     log = np.genfromtxt(out / "S1.csv", delimiter=",", names=True)
     rate = np.diff(log["steps"], prepend=0) / log["seconds"]
     assert np.all(log["seconds"] > 0)
