@@ -49,13 +49,14 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--resume", metavar="OUTDIR", default=None,
                        help="continue the run an earlier evoseed train wrote in OUTDIR (on as many workers "
                             "as before, or -w N)")
-    train.add_argument("-s", "--seed", type=_nonnegative_int, default=1, help="run seed (default 1)")
-    train.add_argument("-n", "--replications", type=_positive_int, default=1,
+    # None: not given (a --resume refuses -s, -n and -d); _train applies TRAIN_DEFAULTS after its checks
+    train.add_argument("-s", "--seed", type=_nonnegative_int, default=None, help="run seed (default 1)")
+    train.add_argument("-n", "--replications", type=_positive_int, default=None,
                        help="number of seeds to run one after the other: seed, seed+1, ... (default 1)")
     train.add_argument("-w", "--workers", type=_positive_int, default=None,
                        help="start this many MPI processes with the installed mpiexec "
                             "(or launch evoseed itself with mpiexec -n N / srun)")
-    train.add_argument("-d", "--outdir", default=".", help="output folder (default: the current folder)")
+    train.add_argument("-d", "--outdir", default=None, help="output folder (default: the current folder)")
     train.add_argument("--maxmsteps", type=float, default=None,
                        help="override the config's [ADAPT] maxmsteps (millions of steps)")
     train.add_argument("--max-generations", type=_positive_int, default=None,
@@ -237,10 +238,53 @@ def _check_bench_arguments(args, ranks: tuple[int, ...]) -> None:
         raise EvoseedError(f"--maxmsteps {m}: expected a number > 0 (millions of steps, at least 1e-06)")
 
 
+#: ``train``'s real defaults of the options a ``--resume`` refuses (argparse's are None: "not given")
+TRAIN_DEFAULTS = {"seed": 1, "replications": 1, "outdir": "."}
+
+
+def _check_resume_options(args) -> None:
+    """``--resume DIR`` with ``-s``, ``-n``, ``--overwrite`` or another ``-d``: refused, as DIR's
+    manifest fixes the seeds and the folder (a folder with no readable manifest: that error first)."""
+    refused = [option for option, given in (("-s", args.seed is not None), ("-n", args.replications is not None),
+                                            ("--overwrite", args.overwrite),
+                                            ("-d", args.outdir is not None and not _same_folder(args.outdir, args.resume)))
+               if given]
+    if refused:
+        from evoseed.io.run_folder import RunFolder
+
+        raise EvoseedError(_resume_refusal(refused[0], args, RunFolder(args.resume).read_manifest()))
+
+
+def _same_folder(a: str, b: str) -> bool:
+    return Path(a).resolve() == Path(b).resolve()
+
+
+def _resume_refusal(option: str, args, manifest: dict) -> str:
+    """Why ``option`` cannot apply to ``--resume DIR``, and the command that does what it asked."""
+    folder, seed, replications = args.resume, manifest["seed"], manifest["replications"]
+    config = Path(folder) / manifest["config"]
+    run = f"the run in {folder}: seed {seed}, {replications} replication{'s' if replications > 1 else ''}"
+    if option == "-s":
+        return f"-s: a resumed run keeps its seeds ({run}); to run another seed use -f {config} -s {args.seed} -d {folder}"
+    if option == "-n":
+        return (f"-n: a resumed run keeps its replications ({run}); to run more seeds use -f {config} "
+                f"-s {seed + replications} -n {args.replications} -d {folder}")
+    if option == "--overwrite":
+        return (f"--overwrite: a resumed run continues its files and replaces none ({run}); to start it again use "
+                f"-f {config} -s {seed} -n {replications} -d {folder} --overwrite")
+    return (f"-d {args.outdir}: a resumed run writes into its own folder {folder}; to continue a copy, copy {folder} "
+            f"to {args.outdir} and use --resume {args.outdir}")
+
+
 def _train(args, argv: list[str]) -> int:
     from evoseed.launch import launch_workers, resume_workers
     from evoseed.parallel import launched_by_mpi
 
+    if args.resume is not None:
+        _check_resume_options(args)
+    for name, value in TRAIN_DEFAULTS.items():
+        if getattr(args, name) is None:
+            setattr(args, name, value)
     if args.resume is not None and args.workers is None and not launched_by_mpi():
         args.workers = resume_workers(args.resume)
     if args.workers is not None and args.workers > 1:

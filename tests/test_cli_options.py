@@ -1,0 +1,135 @@
+"""Options that cannot apply are refused, not ignored (issue 25, items 4 and 5).
+
+``train --resume DIR`` with an option DIR's manifest already fixes; ``bench WHAT`` with another
+benchmark's option; ``bench env`` of a config that is not an environment it can time; the defaults
+of an installed package; MuJoCo's log file.
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from evoseed.cli import main
+
+SMALL_INI = """[ADAPT]
+environment = ErDpole
+maxmsteps = 0.01
+sampleSize = 3
+sameenvcond = 1
+[POLICY]
+ntrials = 1
+nttrials = 2
+maxsteps = 50
+nhiddens = 3
+bias = 1
+architecture = 3
+afunction = 3
+"""
+
+
+@pytest.fixture(autouse=True)
+def _wide_terminal(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "10000")  # argparse's usage on one line
+    monkeypatch.delenv("SLURM_NTASKS", raising=False)
+
+
+@pytest.fixture
+def no_process(monkeypatch):
+    """Fail the test if the code under test starts a process (a launch, a benchmark run)."""
+    def refuse(*args, **kwargs):
+        raise AssertionError(f"a process was started: {args[0] if args else kwargs}")
+
+    monkeypatch.setattr(subprocess, "Popen", refuse)
+    monkeypatch.setattr(subprocess, "run", refuse)
+
+
+def cli(capsys, *argv):
+    """``evoseed ARGV`` in process: (exit status, stdout, stderr lines, argparse usage error)."""
+    capsys.readouterr()
+    try:
+        code, usage = main([str(a) for a in argv]), False
+    except SystemExit as exit_:
+        code, usage = exit_.code, True
+    out, err = capsys.readouterr()
+    return code, out, err.splitlines(), usage
+
+
+def refused_line(result) -> str:
+    """The one ``evoseed: error:`` line of a refusal (exit status 2, no traceback, no usage)."""
+    code, _, lines, usage = result
+    assert code == 2 and not usage and len(lines) == 1, (code, lines)
+    assert lines[0].startswith("evoseed: error: "), lines
+    return lines[0]
+
+
+# -- train --resume DIR: the manifest fixes the seeds and the folder ---------------------------
+
+
+@pytest.fixture
+def manifest_run(tmp_path):
+    """A folder holding only what the refusals read: a manifest (seed 1, 3 replications) and its config."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "small.ini").write_text(SMALL_INI)
+    (run / "evoseed-run.json").write_text(json.dumps({"config": "small.ini", "seed": 1, "replications": 3,
+                                                      "maxmsteps": None, "max_generations": 2, "workers": 1}))
+    return run
+
+
+@pytest.mark.parametrize("extra,expected", [
+    (["-s", "5"], ["-s: a resumed run keeps its seeds", "seed 1, 3 replications", "-f {run}/small.ini -s 5 -d {run}"]),
+    (["--seed=5"], ["-s: ", "-s 5 -d {run}"]),
+    (["-n", "3"], ["-n: a resumed run keeps its replications", "seed 1, 3 replications", "-s 4 -n 3 -d {run}"]),
+    (["--replications", "1"], ["-n: "]),
+    (["--overwrite"], ["--overwrite: a resumed run", "-s 1 -n 3 -d {run} --overwrite"]),
+    (["-d", "{other}"], ["-d {other}: a resumed run writes into its own folder {run}", "--resume {other}"]),
+    (["-s", "1", "-w", "2"], ["-s: "]),  # refused before -w launches anything
+])
+def test_resume_refuses_options_the_manifest_fixes(capsys, manifest_run, no_process, extra, expected):
+    other = manifest_run.parent / "other"
+    fill = {"run": manifest_run, "other": other}
+    before = {p.name: p.read_bytes() for p in manifest_run.iterdir()}
+    line = refused_line(cli(capsys, "train", "--resume", manifest_run, *[a.format(**fill) for a in extra]))
+    for text in expected:
+        assert text.format(**fill) in line, (text, line)
+    assert {p.name: p.read_bytes() for p in manifest_run.iterdir()} == before
+    assert not other.exists()
+
+
+def test_resume_of_no_run_with_a_refused_option_names_the_folder(capsys, tmp_path, no_process):
+    """The folder's own problem comes first: the option would not be the fix."""
+    line = refused_line(cli(capsys, "train", "--resume", tmp_path / "none", "-s", 5))
+    assert "--resume" in line and "no such folder" in line
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """A real run: 2 generations of the small config, seed 1, trained in the current folder (no -d)."""
+    import os
+
+    folder = tmp_path_factory.mktemp("finished")
+    (folder / "small.ini").write_text(SMALL_INI)
+    here = os.getcwd()
+    os.chdir(folder)
+    try:
+        assert main(["train", "-f", "small.ini", "-q", "--max-generations", "2"]) == 0
+    finally:
+        os.chdir(here)
+    return folder
+
+
+def test_defaults_apply_when_not_resuming(finished):
+    """-s, -n and -d have defaults of None for the check; the real ones (1, 1, the current folder) apply."""
+    manifest = json.loads((finished / "evoseed-run.json").read_text())
+    assert (manifest["seed"], manifest["replications"]) == (1, 1)
+    assert (finished / "statS1.npy").is_file() and not (finished / "statS2.npy").exists()
+
+
+@pytest.mark.parametrize("extra", [[], ["-f", "{run}/small.ini"], ["-d", "{run}"], ["-d", "{run}/."]])
+def test_resume_still_takes_its_own_options(capsys, finished, extra):
+    code, out, lines, _ = cli(capsys, "train", "--resume", finished, "-q", *[a.format(run=finished) for a in extra])
+    assert code == 0 and lines == [], lines
+    assert "seed 1: already finished" in out
