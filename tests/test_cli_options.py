@@ -133,3 +133,67 @@ def test_resume_still_takes_its_own_options(capsys, finished, extra):
     code, out, lines, _ = cli(capsys, "train", "--resume", finished, "-q", *[a.format(run=finished) for a in extra])
     assert code == 0 and lines == [], lines
     assert "seed 1: already finished" in out
+
+
+# -- bench WHAT: each benchmark takes only its own options ------------------------------------
+
+
+@pytest.mark.parametrize("what,extra,names", [
+    ("scale", ["--runs", "5", "--algo", "xnes"], ["--runs 5 --algo xnes"]),
+    ("rollout", ["--ranks", "1,2"], ["--ranks 1,2"]),
+    ("rollout", ["-f", "x.ini"], ["-f x.ini"]),
+    ("train", ["--kernel", "lanes"], ["--kernel lanes"]),
+    ("train", ["--costs", "c.npz", "--seed", "3"], ["--costs c.npz --seed 3"]),
+    ("large", ["--maxmsteps", "1", "--repeat", "2"], ["--maxmsteps 1 --repeat 2"]),
+    ("env", ["--ranks", "2"], ["--ranks 2"]),
+    ("dpnv", ["-f", "x.ini", "--measure", "RUN"], ["-f x.ini --measure RUN"]),
+])
+def test_bench_refuses_another_benchmarks_options(capsys, no_process, what, extra, names):
+    """argparse's usage error of ``evoseed bench WHAT`` (its usage line lists what it takes), naming
+    the options it does not take; nothing runs (before, they were parsed and ignored)."""
+    code, _, lines, usage = cli(capsys, "bench", what, *extra)
+    assert code == 2 and usage and len(lines) == 2, lines
+    assert lines[0].startswith(f"usage: evoseed bench {what} "), lines
+    assert lines[1].startswith(f"evoseed bench {what}: error: unrecognized arguments: "), lines
+    for name in names:
+        assert name in lines[1]
+
+
+def documented_bench_commands() -> list[str]:
+    """Every ``evoseed bench ...`` command README.md and docs/ show (options and their values)."""
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    option = r"\s+--?[a-z][-a-z]*(?:(?:\s+|=)[^\s`#;|()\-][^\s`#;|()]*)?"  # prose wraps lines: \s
+    found = set()
+    for doc in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
+        for what, options in re.findall(rf"evoseed bench ([a-z]+)((?:{option})*)", doc.read_text()):
+            found.add(f"{what}{' '.join(options.split()) and ' ' + ' '.join(options.split())}")
+    return sorted(found)
+
+
+def test_documented_bench_commands_are_found():
+    commands = documented_bench_commands()
+    assert {"rollout", "large", "scale", "train --maxmsteps 100 --ranks 1,2 --repeat 3",
+            "dpnv --algo openai-es --runs 50 --seed 1001 --json"} <= set(commands), commands
+
+
+@pytest.mark.parametrize("command", documented_bench_commands())
+def test_documented_bench_commands_parse(command):
+    from evoseed.cli import build_parser
+
+    args = build_parser().parse_args(["bench", *command.split()])
+    assert args.command == "bench" and args.what == command.split()[0]
+
+
+def test_bench_options_keep_their_defaults():
+    from evoseed.cli import build_parser
+
+    parse = build_parser().parse_args
+    train = parse(["bench", "train", "--ranks", "1,2"])
+    assert (train.config, train.ranks, train.maxmsteps, train.repeat, train.json) == (None, "1,2", 20.0, 1, False)
+    dpnv = parse(["bench", "dpnv"])
+    assert (dpnv.algo, dpnv.runs, dpnv.budget, dpnv.seed) == ("openai-es", 50, None, 1)
+    scale = parse(["bench", "scale", "--json"])
+    assert (scale.config, scale.costs, scale.measure, scale.json) == (None, None, None, True)
+    assert parse(["bench", "rollout"]).kernel == "scalar,lanes"

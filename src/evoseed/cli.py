@@ -87,34 +87,63 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--every", type=_positive_int, default=None, help="draw every k-th step")
     render.add_argument("--max-frames", type=_positive_int, default=None, help="cap on the frames drawn")
 
-    bench = commands.add_parser("bench", help="measure speed (figures quoted in README.md)")
-    bench.add_argument("what", choices=["rollout", "train", "large", "env", "dpnv", "scale"],
-                       help="rollout: kernel steps/s on one core; train: whole runs at several rank counts; "
-                            "large: noise modes for 541..10^6-parameter networks; env: where an episode's time "
-                            "goes in a Gymnasium or PyBullet environment; dpnv: a strategy on the classic double "
-                            "pole without velocities, evaluations to solve (docs/dpnv.md); scale: predicted time a "
-                            "generation and efficiency on 1..1024 ranks from measured costs (docs/scaling.md)")
-    bench.add_argument("-f", "--config", default=None,
-                       help="train: the config (default configs/ErDpole.ini); env: (default configs/Hopper-v5.ini)")
-    bench.add_argument("--ranks", default="1,2,4,8", help="train: rank counts, comma-separated (default 1,2,4,8)")
-    bench.add_argument("--maxmsteps", type=float, default=20.0, help="train: budget of each run (default 20)")
-    bench.add_argument("--repeat", type=_positive_int, default=1,
-                       help="train: run each rank count this many times, interleaved; report the median")
-    bench.add_argument("--kernel", default="scalar,lanes",
-                       help="rollout: the double-pole kernels to time, comma-separated (default scalar,lanes)")
-    bench.add_argument("--algo", default="openai-es", help="dpnv: the strategy (default openai-es)")
-    bench.add_argument("--runs", type=_positive_int, default=50, help="dpnv: independent runs (default 50)")
-    bench.add_argument("--budget", type=_positive_int, default=None,
-                       help="dpnv: evaluations allowed per run (default 100000)")
-    bench.add_argument("--seed", type=_nonnegative_int, default=1,
-                       help="dpnv: seed of the first run; run k has seed + k (default 1)")
-    bench.add_argument("--costs", default=None, metavar="FILE.npz",
-                       help="scale: the measured costs (default benchmarks/scale_ErDpole.npz); with --measure, "
-                            "where to write them")
-    bench.add_argument("--measure", default=None, metavar="RUN_DIR",
-                       help="scale: measure the generations after the checkpoint of the run in RUN_DIR first")
-    bench.add_argument("--json", action="store_true", help="end with one JSON line of the results")
+    _add_bench_parsers(commands)
     return parser
+
+
+#: ``evoseed bench WHAT``: what each benchmark measures
+BENCH_HELP = {
+    "rollout": "kernel steps/s on one core",
+    "train": "whole runs at several rank counts",
+    "large": "noise modes for 541..10^6-parameter networks",
+    "env": "where an episode's time goes in a Gymnasium or PyBullet environment",
+    "dpnv": "a strategy on the classic double pole without velocities, evaluations to solve (docs/dpnv.md)",
+    "scale": "predicted time a generation and efficiency on 1..1024 ranks from measured costs (docs/scaling.md)",
+}
+
+
+class _OwnOptionsParser(argparse.ArgumentParser):
+    """A benchmark's parser: an option it does not take is its own usage error, not another benchmark's option."""
+
+    def parse_known_args(self, args=None, namespace=None):
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)} (not options of {self.prog})")
+        return namespace, extras
+
+
+def _add_bench_parsers(commands) -> None:
+    """``evoseed bench WHAT``: one sub-parser a benchmark, holding only the options it takes."""
+    bench = commands.add_parser("bench", help="measure speed (figures quoted in README.md)")
+    whats = bench.add_subparsers(dest="what", required=True, metavar="what", parser_class=_OwnOptionsParser,
+                                 help="the benchmark (evoseed bench WHAT -h: its options)")
+    p = {name: whats.add_parser(name, help=text, description=text) for name, text in BENCH_HELP.items()}
+    p["rollout"].add_argument("--kernel", default="scalar,lanes",
+                              help="the double-pole kernels to time, comma-separated (default scalar,lanes)")
+    p["train"].add_argument("-f", "--config", default=None, help="the config (default: the bundled ErDpole.ini)")
+    p["train"].add_argument("--ranks", default="1,2,4,8", help="rank counts, comma-separated (default 1,2,4,8)")
+    p["train"].add_argument("--maxmsteps", type=float, default=20.0, help="budget of each run (default 20)")
+    p["train"].add_argument("--repeat", type=_positive_int, default=1,
+                            help="run each rank count this many times, interleaved; report the median")
+    p["large"].add_argument("--ranks", default=None, help="run on the largest of these rank counts (default 2)")
+    p["env"].add_argument("-f", "--config", default=None,
+                          help="a Gymnasium, PyBullet or MuJoCo config (default: the bundled Hopper-v5.ini)")
+    p["dpnv"].add_argument("--algo", default="openai-es", help="the strategy (default openai-es)")
+    p["dpnv"].add_argument("--runs", type=_positive_int, default=50, help="independent runs (default 50)")
+    p["dpnv"].add_argument("--budget", type=_positive_int, default=None,
+                           help="evaluations allowed per run (default 100000)")
+    p["dpnv"].add_argument("--seed", type=_nonnegative_int, default=1,
+                           help="seed of the first run; run k has seed + k (default 1)")
+    p["scale"].add_argument("-f", "--config", default=None,
+                            help="the config the costs are of (checked against the costs file; with --measure, "
+                                 "the run's config)")
+    p["scale"].add_argument("--costs", default=None, metavar="FILE.npz",
+                            help="the measured costs (default: the bundled scale_ErDpole.npz); with --measure, "
+                                 "where to write them")
+    p["scale"].add_argument("--measure", default=None, metavar="RUN_DIR",
+                            help="measure the generations after the checkpoint of the run in RUN_DIR first")
+    for parser in p.values():
+        parser.add_argument("--json", action="store_true", help="end with one JSON line of the results")
 
 
 def run() -> None:
@@ -178,30 +207,8 @@ def main(argv: list[str] | None = None) -> int:
 
             render_episodes(args.config, args.genotype, episodes=args.episodes, out_file=args.out, seed=args.seed,
                             fps=args.fps, max_frames=args.max_frames, every=args.every)
-        elif args.command == "bench" and args.what == "dpnv":
-            from evoseed.bench_dpnv import DEFAULT_BUDGET, bench_dpnv
-
-            bench_dpnv(args.algo, args.runs, budget=DEFAULT_BUDGET if args.budget is None else args.budget,
-                       seed=args.seed, as_json=args.json)
-        elif args.command == "bench" and args.what == "scale":
-            from evoseed.scale.model import run_scale
-
-            run_scale(args.config, costs_path=args.costs, as_json=args.json, measure_dir=args.measure)
         elif args.command == "bench":
-            from evoseed.bench import run_bench
-
-            try:  # ASCII digits only: int() would also take "1_0", " 2" and other scripts' digits
-                if not all(r.isascii() and r.isdigit() for r in args.ranks.split(",")):
-                    raise ValueError(args.ranks)
-                ranks = tuple(int(r) for r in args.ranks.split(","))
-            except ValueError:
-                raise EvoseedError(f"--ranks {args.ranks!r}: expected comma-separated integers, e.g. 1,2,4") from None
-            _check_bench_arguments(args, ranks)  # before any benchmark starts, not in its 10th run
-            kernels = tuple(args.kernel.split(","))
-            if not kernels or any(k not in ("scalar", "lanes") for k in kernels) or len(set(kernels)) < len(kernels):
-                raise EvoseedError(f"--kernel {args.kernel!r}: expected scalar, lanes or scalar,lanes")
-            run_bench(args.what, as_json=args.json, config=args.config, ranks=ranks, maxmsteps=args.maxmsteps,
-                      repeat=args.repeat, kernels=kernels)
+            _bench(args)
     except EvoseedError as err:
         if not err.quiet:  # a copy of an error every MPI rank raised: rank 0 speaks for all
             label = "error: " if err.is_error else ""
@@ -221,21 +228,63 @@ def _one_line(message: str) -> str:
 _LINE_BREAKS = frozenset("\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029")  # what str.splitlines() breaks on
 
 
-def _check_bench_arguments(args, ranks: tuple[int, ...]) -> None:
-    """``bench``'s numbers, checked up front (a bad one would otherwise fail inside a benchmark run)."""
-    import math
+def _bench(args) -> None:
+    """``evoseed bench WHAT``, its options checked before any benchmark starts (not in its 10th run)."""
+    if args.what == "dpnv":
+        from evoseed.bench_dpnv import DEFAULT_BUDGET, bench_dpnv
 
+        bench_dpnv(args.algo, args.runs, budget=DEFAULT_BUDGET if args.budget is None else args.budget,
+                   seed=args.seed, as_json=args.json)
+        return
+    if args.what == "scale":
+        from evoseed.scale.model import run_scale
+
+        run_scale(args.config, costs_path=args.costs, as_json=args.json, measure_dir=args.measure)
+        return
+    from evoseed.bench import run_bench
+
+    options = {}
+    if getattr(args, "ranks", None) is not None:
+        options["ranks"] = _bench_ranks(args.ranks)
+    if args.what == "train":
+        _check_budget(args.maxmsteps)
+        options.update(maxmsteps=args.maxmsteps, repeat=args.repeat)
+    if args.what in ("train", "env"):
+        options["config"] = args.config
+    if args.what == "rollout":
+        options["kernels"] = _bench_kernels(args.kernel)
+    run_bench(args.what, as_json=args.json, **options)
+
+
+def _bench_ranks(text: str) -> tuple[int, ...]:
+    """``--ranks``: comma-separated positive counts that ``train -w`` takes here."""
     from evoseed.launch import check_worker_count
 
-    if not ranks or min(ranks) < 1:
-        raise EvoseedError(f"--ranks {args.ranks!r}: rank counts must be positive integers, e.g. 1,2,4")
+    # ASCII digits only: int() would also take "1_0", " 2" and other scripts' digits
+    if not all(r.isascii() and r.isdigit() for r in text.split(",")):
+        raise EvoseedError(f"--ranks {text!r}: expected comma-separated integers, e.g. 1,2,4")
+    ranks = tuple(int(r) for r in text.split(","))
+    if min(ranks) < 1:
+        raise EvoseedError(f"--ranks {text!r}: rank counts must be positive integers, e.g. 1,2,4")
     try:
         check_worker_count(max(ranks))  # each benchmark run is an evoseed train -w RANKS
     except EvoseedError as err:
-        raise EvoseedError(f"--ranks {args.ranks!r}: {err}") from None
-    m = args.maxmsteps
+        raise EvoseedError(f"--ranks {text!r}: {err}") from None
+    return ranks
+
+
+def _check_budget(m: float) -> None:
+    import math
+
     if not (math.isfinite(m) and math.isfinite(m * 1e6) and round(m * 1e6) >= 1):
         raise EvoseedError(f"--maxmsteps {m}: expected a number > 0 (millions of steps, at least 1e-06)")
+
+
+def _bench_kernels(text: str) -> tuple[str, ...]:
+    kernels = tuple(text.split(","))
+    if not kernels or any(k not in ("scalar", "lanes") for k in kernels) or len(set(kernels)) < len(kernels):
+        raise EvoseedError(f"--kernel {text!r}: expected scalar, lanes or scalar,lanes")
+    return kernels
 
 
 #: ``train``'s real defaults of the options a ``--resume`` refuses (argparse's are None: "not given")
