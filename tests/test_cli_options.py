@@ -197,3 +197,31 @@ def test_bench_options_keep_their_defaults():
     scale = parse(["bench", "scale", "--json"])
     assert (scale.config, scale.costs, scale.measure, scale.json) == (None, None, None, True)
     assert parse(["bench", "rollout"]).kernel == "scalar,lanes"
+
+
+# -- bench env and bench train of a config of another kind: one line ---------------------------
+
+ROOT = Path(__file__).resolve().parents[1]
+BUNDLED = ROOT / "src" / "evoseed" / "data" / "evorobotpy"
+
+
+@pytest.mark.parametrize("config", [ROOT / "configs" / "ErDpole.ini", ROOT / "configs" / "strategies" / "ErDpole-CMAES.ini",
+                                    BUNDLED / "ErDpole.ini", "DpoleClassic"])
+def test_bench_env_refuses_the_compiled_double_pole(capsys, tmp_path, no_process, config):
+    """Before: an AttributeError traceback ('DoublePoleTask' object has no attribute 'close')."""
+    if config == "DpoleClassic":
+        config = tmp_path / "classic.ini"
+        config.write_text(SMALL_INI.replace("ErDpole", "DpoleClassic"))
+    line = refused_line(cli(capsys, "bench", "env", "-f", config))
+    assert f"-f {config}: bench env measures Gymnasium, PyBullet and MuJoCo environments" in line
+    assert "compiled double pole" in line and "evoseed bench rollout" in line
+
+
+@pytest.mark.parametrize("what", ["env", "train"])
+@pytest.mark.parametrize("config,expected", [
+    (BUNDLED / "xpendulum" / "pendulum.ini", "unknown environment"),
+    (BUNDLED / "xdiscrim" / "ErDiscrim.ini", "not part of evoseed"),
+    (BUNDLED / "xpredprey" / "ErPredprey.ini", "nrobots"),
+])
+def test_bench_of_a_refused_config_is_one_line(capsys, no_process, what, config, expected):
+    assert expected in refused_line(cli(capsys, "bench", what, "-f", config))

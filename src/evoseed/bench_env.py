@@ -31,6 +31,7 @@ import numpy as np
 
 from evoseed import keys
 from evoseed.config import load_config
+from evoseed.errors import EvoseedError
 from evoseed.published import find_published_dir
 from evoseed.task import Task, episode_seeds
 
@@ -146,11 +147,23 @@ def _bare_seconds(task: Task, seeds, episodes: list[list]) -> float:
     return time.perf_counter() - start
 
 
+def check_environment(config: str, cfg) -> None:
+    """Refuse a config of evoseed's compiled double pole: it has no environment object to time."""
+    from evoseed.task import DOUBLE_POLE_TASKS
+
+    name = cfg.adapt.environment
+    if name in DOUBLE_POLE_TASKS:
+        raise EvoseedError(f"-f {config}: bench env measures Gymnasium, PyBullet and MuJoCo environments, and "
+                           f"{name} is evoseed's compiled double pole; time its kernels with evoseed bench rollout "
+                           f"(or whole runs with evoseed bench train -f {config})")
+
+
 def bench_env(config: str, episodes: int = 30, rounds: int = 3) -> dict:
     """Plain and timed runs of ``episodes`` episodes (genotypes in turn, keyed test seeds); the
     plain and bare runs alternate ``rounds`` times and the fastest of each counts, so that a burst
     of load from a neighbour does not decide their difference."""
     cfg = load_config(config)
+    check_environment(config, cfg)
     task = Task(cfg)
     try:
         genotypes = _genotypes(task, cfg)
