@@ -9,6 +9,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -225,3 +226,34 @@ def test_bench_env_refuses_the_compiled_double_pole(capsys, tmp_path, no_process
 ])
 def test_bench_of_a_refused_config_is_one_line(capsys, no_process, what, config, expected):
     assert expected in refused_line(cli(capsys, "bench", what, "-f", config))
+
+
+def test_bench_train_row_of_a_one_generation_run(tmp_path):
+    """``bench train -f CONFIG --maxmsteps 0.001``: one generation has no middle and late thirds
+    (before: ZeroDivisionError in numpy's average, a traceback)."""
+    import numpy as np
+
+    from evoseed.bench import _print_train, _train_row
+
+    columns = "generation,steps,seconds,idle_share,evaluate_s,wait_s,comm_s,noise_s,update_s"
+    (tmp_path / "S1.csv").write_text(f"{columns}\n1,300,0.5,0.25,0.4,0.05,0.01,0.01,0.01\n")
+    np.save(tmp_path / "statS1.npy", np.zeros(6))
+    cfg = SimpleNamespace(adapt=SimpleNamespace(pairs=3))
+    row = _train_row(tmp_path, 1, 1, 2.0, 2, cfg, SimpleNamespace(nparams=79), 10.0)
+    assert row["idle_share_thirds"] == [0.25, None, None] and row["idle_share"] == 0.25
+    row.pop("_stats")
+    lines = []
+    _print_train({"config": "c.ini", "maxmsteps": 0.001, "cores": 2, "repeat": 1, "identical_stats": True,
+                  "runs": [row]}, lines.append)
+    assert "25.0%/  -  /  -  " in lines[-1]
+    json.dumps(row)
+
+
+def test_bench_run_that_fails_is_one_line(monkeypatch):
+    """A benchmark's ``evoseed train`` that fails: one line (its own error above), not a CalledProcessError."""
+    from evoseed import bench
+    from evoseed.errors import EvoseedError
+
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: SimpleNamespace(returncode=2))
+    with pytest.raises(EvoseedError, match=r"bench: the run evoseed train -f x.ini failed \(exit status 2\)"):
+        bench._run_quietly([sys.executable, "-m", "evoseed", "train", "-f", "x.ini"])

@@ -18,6 +18,7 @@ import numpy as np
 from evoseed import keys
 from evoseed.config import load_config
 from evoseed.envs.double_pole import DoublePole
+from evoseed.errors import EvoseedError
 from evoseed.evaluation.evaluator import values_sent_per_generation
 from evoseed.policies import LSTM
 from evoseed.rollouts.double_pole import DoublePoleRollout
@@ -105,7 +106,6 @@ def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: 
     not decide a ratio.
     """
     import os
-    import subprocess
     import sys
     import tempfile
 
@@ -121,7 +121,7 @@ def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         warm = [sys.executable, "-m", "evoseed", "train", "-f", config, "-d", f"{tmp}/warm", "--maxmsteps", "0.01", "-q"]
-        subprocess.run(warm, check=True, stdout=subprocess.DEVNULL)  # numba caches loaded/compiled outside the timings
+        _run_quietly(warm)  # numba caches loaded/compiled outside the timings
         by_ranks: dict[int, list[dict]] = {n: [] for n in ranks}
         for attempt in range(repeat):
             for n in ranks:
@@ -129,7 +129,7 @@ def bench_train(config: str, ranks=(1, 2, 4, 8), maxmsteps: float = 20.0, seed: 
                 command = [sys.executable, "-m", "evoseed", "train", "-f", config, "-s", str(seed), "-d", str(outdir),
                            "--maxmsteps", str(maxmsteps), "-w", str(n), "-q"]
                 start = time.perf_counter()
-                subprocess.run(command, check=True, stdout=subprocess.DEVNULL)  # its own lines: the S1.csv tells
+                _run_quietly(command)  # its own lines: the S1.csv tells
                 wall = time.perf_counter() - start
                 by_ranks[n].append(_train_row(outdir, seed, n, wall, cores, cfg, task, sent_per_rank(n)))
         for n in ranks:
@@ -174,7 +174,6 @@ def bench_large(sizes=(541, 10**4, 10**5, 10**6), ranks: int = 2, pairs: int = 5
     ``maxsteps`` steps so that the evaluation (also O(parameters) a step) does not hide the cost of
     the noise. The first generation (compilation, warm-up) is left out of the means.
     """
-    import subprocess
     import sys
     import tempfile
 
@@ -188,7 +187,7 @@ def bench_large(sizes=(541, 10**4, 10**5, 10**6), ranks: int = 2, pairs: int = 5
                 outdir = Path(tmp) / f"out{hiddens}{mode}"
                 command = [sys.executable, "-m", "evoseed", "train", "-f", str(config), "-d", str(outdir), "-q",
                            "-w", str(ranks), "--max-generations", str(generations + 1)]
-                subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+                _run_quietly(command)
                 log = _read_log(outdir / "S1.csv")
                 keep = slice(1, None)
                 n = 5 * hiddens + 1
@@ -210,6 +209,24 @@ def _print_large(result: dict, out) -> None:
             f"{r['comm_ms']:6.1f} {r['noise_ms']:6.1f} {r['update_ms']:6.1f} | {r['bytes_sent_per_generation_per_rank']:12.0f}")
 
 
+def _run_quietly(command: list[str]) -> None:
+    """Run an ``evoseed train`` of a benchmark, its output discarded; a failure is one line (the run's
+    own error line is above it)."""
+    import subprocess
+
+    code = subprocess.run(command, stdout=subprocess.DEVNULL).returncode
+    if code:
+        raise EvoseedError(f"bench: the run {' '.join(command[2:])} failed (exit status {code})",
+                           exit_code=code if 0 < code < 256 else 1)
+
+
+def _idle_share(log: dict[str, np.ndarray], generations: np.ndarray) -> float | None:
+    """The idle share of these generations, weighed by their seconds; None for none (a run of 1 or 2)."""
+    if generations.size == 0:
+        return None
+    return float(np.average(log["idle_share"][generations], weights=log["seconds"][generations]))
+
+
 def _train_row(outdir: Path, seed: int, n: int, wall: float, cores: int, cfg, task, sent_values: float) -> dict:
     log = _read_log(outdir / f"S{seed}.csv")
     gens = len(log["generation"])
@@ -219,7 +236,7 @@ def _train_row(outdir: Path, seed: int, n: int, wall: float, cores: int, cfg, ta
         "steps": int(log["steps"][-1]),
         "per_generation_ms": {k: 1e3 * float(log[f"{k}_s"].mean()) for k in ("evaluate", "wait", "comm", "noise", "update")},
         "generation_ms": 1e3 * float(log["seconds"].mean()),
-        "idle_share_thirds": [float(np.average(log["idle_share"][t], weights=log["seconds"][t])) for t in thirds],
+        "idle_share_thirds": [_idle_share(log, t) for t in thirds],
         "idle_share": float(np.average(log["idle_share"], weights=log["seconds"])),
         "bytes_sent_per_generation_per_rank": 8 * sent_values,
         "broadcast_design_bytes_per_generation_per_worker": 8 * task.nparams + 8 * (2 * cfg.adapt.pairs) / n,
@@ -237,7 +254,7 @@ def _print_train(result: dict, out) -> None:
         t = r["per_generation_ms"]
         eff = "   -  " if r.get("efficiency") is None else f"{r['efficiency']:6.3f}"
         note = " (oversubscribed)" if r["oversubscribed"] else ""
-        idle = "/".join(f"{100 * x:4.1f}%" for x in r["idle_share_thirds"])
+        idle = "/".join("  -  " if x is None else f"{100 * x:4.1f}%" for x in r["idle_share_thirds"])
         out(f"{r['ranks']:5d} {r['wall_s']:7.1f} {r.get('speedup', float('nan')):8.3f} {eff} {r['generation_ms']:7.1f} | "
             f"{t['evaluate']:6.1f} {t['wait']:6.1f} {t['comm']:6.2f} {t['noise']:6.2f} {t['update']:6.2f}        | "
             f"{idle}  | {r['bytes_sent_per_generation_per_rank']:10.0f}  ({r['broadcast_design_bytes_per_generation_per_worker']:.0f}){note}")
