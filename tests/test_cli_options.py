@@ -257,3 +257,56 @@ def test_bench_run_that_fails_is_one_line(monkeypatch):
     monkeypatch.setattr(subprocess, "run", lambda *a, **k: SimpleNamespace(returncode=2))
     with pytest.raises(EvoseedError, match=r"bench: the run evoseed train -f x.ini failed \(exit status 2\)"):
         bench._run_quietly([sys.executable, "-m", "evoseed", "train", "-f", "x.ini"])
+
+
+# -- the defaults of an installed package -------------------------------------------------------
+
+
+def default_paths(monkeypatch) -> dict[str, Path]:
+    """The file each bench command reads when not told one, caught where it would be read."""
+    from evoseed import bench, bench_env
+    from evoseed.scale import costs as costs_mod
+    from evoseed.scale.model import run_scale
+
+    seen = {}
+
+    class Caught(Exception):
+        pass
+
+    def catch(name):
+        def read(path, *args, **kwargs):
+            seen[name] = Path(path)
+            raise Caught
+        return read
+
+    monkeypatch.setattr(bench, "bench_train", catch("bench train"))
+    monkeypatch.setattr(bench_env, "bench_env", catch("bench env"))
+    monkeypatch.setattr(costs_mod, "load", catch("bench scale"))
+    for call in (lambda: bench.run_bench("train"), lambda: bench.run_bench("env"), lambda: run_scale()):
+        with pytest.raises(Caught):
+            call()
+    return seen
+
+
+def test_default_files_lie_inside_the_installed_package(monkeypatch):
+    """Before: configs/ErDpole.ini, configs/Hopper-v5.ini and benchmarks/scale_ErDpole.npz of the
+    repository root, which a non-editable install does not have."""
+    import tomllib
+    from fnmatch import fnmatch
+
+    import evoseed
+
+    package = Path(evoseed.__file__).resolve().parent
+    globs = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["evoseed"]
+    paths = default_paths(monkeypatch)
+    assert set(paths) == {"bench train", "bench env", "bench scale"}
+    for command, path in paths.items():
+        inside = path.resolve().relative_to(package)  # ValueError if not inside
+        assert path.is_file(), (command, path)
+        assert any(fnmatch(inside.as_posix(), g) for g in globs), (command, inside, globs)  # in the wheel
+
+
+def test_bundled_hopper_config_is_the_clones():
+    from evoseed.bundled import hopper_v5_config
+
+    assert hopper_v5_config().read_bytes() == (ROOT / "configs" / "Hopper-v5.ini").read_bytes()

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from evoseed import keys
+from evoseed.bundled import erdpole_config, hopper_v5_config
 from evoseed.config import load_config
 from evoseed.envs.double_pole import DoublePole
 from evoseed.errors import EvoseedError
@@ -266,13 +267,13 @@ def run_bench(what: str, as_json: bool = False, out=print, config: str | None = 
         result = bench_large(ranks=max(ranks) if ranks != (1, 2, 4, 8) else 2)
         _print_large(result, out)
     elif what == "train":
-        result = bench_train(config or str(Path(__file__).resolve().parents[2] / "configs" / "ErDpole.ini"),
+        result = bench_train(config or str(erdpole_config()),
                              ranks=ranks, maxmsteps=maxmsteps, repeat=repeat)
         _print_train(result, out)
     elif what == "env":
         from evoseed.bench_env import bench_env, print_env
 
-        result = bench_env(config or str(Path(__file__).resolve().parents[2] / "configs" / "Hopper-v5.ini"))
+        result = bench_env(config or str(hopper_v5_config()))
         print_env(result, out)
     elif what == "rollout":
         result = bench_rollout(kernels)

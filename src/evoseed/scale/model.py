@@ -23,18 +23,18 @@ generation loses, P T(P) - T(1), are split into named terms; the largest one is 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 
+from evoseed.bundled import scale_costs
 from evoseed.errors import EvoseedError
 from evoseed.scale import costs as costs_mod
 from evoseed.scale.network import Network
 from evoseed.scale.simulate import CHECKPOINT_EACH, CostTable, GenerationResult, WhatIf, folds_test, simulate_generation
 
 RANKS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
-#: the committed measurement of configs/ErDpole.ini (docs/scaling.md says how it was made)
-DEFAULT_COSTS = Path(__file__).resolve().parents[3] / "benchmarks" / "scale_ErDpole.npz"
+#: the committed measurement of configs/ErDpole.ini, bundled (docs/scaling.md says how it was made)
+DEFAULT_COSTS = scale_costs()
 
 
 def losses(result: GenerationResult, one: GenerationResult) -> dict[str, float]:
