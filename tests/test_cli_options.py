@@ -310,3 +310,55 @@ def test_bundled_hopper_config_is_the_clones():
     from evoseed.bundled import hopper_v5_config
 
     assert hopper_v5_config().read_bytes() == (ROOT / "configs" / "Hopper-v5.ini").read_bytes()
+
+
+# -- MuJoCo's log file --------------------------------------------------------------------------
+
+TINY_MUJOCO = """[ADAPT]
+environment = {env}
+maxmsteps = 1
+sampleSize = 1
+[POLICY]
+ntrials = 1
+nttrials = 1
+maxsteps = 5
+nhiddens = 4
+bias = 1
+out_type = 3
+architecture = 0
+afunction = 2
+"""
+
+
+def run_in(folder, *args):
+    env = dict(__import__("os").environ, COLUMNS="10000")
+    return subprocess.run([sys.executable, *map(str, args)], capture_output=True, text=True, cwd=folder, env=env,
+                          timeout=600)
+
+
+def test_mujoco_run_writes_no_log_file_in_the_current_folder(tmp_path):
+    """Gymnasium's HalfCheetah model gives MuJoCo a deprecation warning each time it compiles it
+    (settotalmass); MuJoCo appended it to MUJOCO_LOG.TXT in the current folder (one was committed
+    at the repository's root). It still shows on the console."""
+    pytest.importorskip("mujoco")
+    (tmp_path / "cheetah.ini").write_text(TINY_MUJOCO.format(env="HalfCheetah-v5"))
+    proc = run_in(tmp_path, "-m", "evoseed", "train", "-f", "cheetah.ini", "-d", "out", "--max-generations", 1, "-q")
+    assert proc.returncode == 0, proc.stderr
+    if "settotalmass" not in proc.stdout + proc.stderr:
+        pytest.skip("this MuJoCo/Gymnasium compiles HalfCheetah with no warning")
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists() and not (tmp_path / "out" / "MUJOCO_LOG.TXT").exists()
+
+
+def test_mujoco_warning_of_a_bad_state_writes_no_log_file(tmp_path):
+    """A warning MuJoCo gives whatever the model: a NaN position (mj_checkPos), in an env evoseed made."""
+    pytest.importorskip("mujoco")
+    (tmp_path / "hopper.ini").write_text(TINY_MUJOCO.format(env="Hopper-v5"))
+    script = ("import mujoco\n"
+              "from evoseed.config import load_config\nfrom evoseed.task import Task\n"
+              "env = Task(load_config('hopper.ini')).env.unwrapped\n"
+              "env.data.qpos[0] = float('nan')\nmujoco.mj_checkPos(env.model, env.data)\n"
+              "print('warnings:', env.data.warning[mujoco.mjtWarning.mjWARN_BADQPOS].number)\n")
+    proc = run_in(tmp_path, "-c", script)
+    assert proc.returncode == 0, proc.stderr
+    assert "warnings: 1" in proc.stdout
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

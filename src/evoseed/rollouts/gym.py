@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -164,8 +165,13 @@ def find_spec(env_id: str):
 
 def make_env(env_id: str, max_steps: int):
     """``gym.make(env_id)``, with ``max_episode_steps = max_steps`` only if that is shorter than
-    the env's own time limit (or it has none)."""
+    the env's own time limit (or it has none). A MuJoCo env writes no ``MUJOCO_LOG.TXT``
+    (:mod:`evoseed.envs.mujoco_log`)."""
     spec = find_spec(env_id)
+    if "mujoco" in str(spec.entry_point) or "mujoco" in sys.modules:
+        from evoseed.envs.mujoco_log import no_log_file
+
+        no_log_file()
     limit = spec.max_episode_steps
     if limit is None or max_steps < limit:
         return gym.make(spec, max_episode_steps=max_steps)
