@@ -122,13 +122,17 @@ def run() -> None:
     ``train`` records stop signals from its first moment (before numba and MPI load), and ignores
     them once it is over: Python's exit puts default handlers back, and a late stop signal (a third
     Ctrl-C, a forwarded SIGUSR1) must not kill a process that has already written everything.
+    A rank started by ``-w`` first says who it is (:func:`evoseed.job_report.register_rank`), so that
+    the launcher can name it should it die.
     """
     argv = sys.argv[1:]
     training = argv[:1] == ["train"]
     if training:
+        from evoseed.job_report import register_rank
         from evoseed.signals import catch_early
 
         catch_early()
+        register_rank()
     code = main(argv)
     if training:
         from evoseed.launch import EXIT_FILE_VARIABLE

@@ -1,7 +1,8 @@
 """Fault injection, for the tests of failure handling: ``EVOSEED_FAULT=rank:generation:kind``.
 
-``raise`` makes that rank raise an error at the start of that generation; ``diverge`` nudges that
-rank's centroid by one ulp, which the cross-rank checksum must catch.
+``raise`` makes that rank raise an unexpected error at the start of that generation, ``error`` one of
+evoseed's own (:class:`~evoseed.errors.EvoseedError`, exit 2); ``diverge`` nudges that rank's centroid
+by one ulp, which the cross-rank checksum must catch.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 
 from evoseed.errors import EvoseedError
 
-KINDS = ("raise", "diverge")
+KINDS = ("raise", "error", "diverge")
 
 
 @dataclass(frozen=True)
@@ -39,5 +40,7 @@ class FaultInjection:
             return
         if self.kind == "raise":
             raise RuntimeError(f"injected fault (EVOSEED_FAULT) at generation {self.generation}")
+        if self.kind == "error":
+            raise EvoseedError(f"injected error (EVOSEED_FAULT) at generation {self.generation}")
         state.centroid = state.centroid.copy()
         state.centroid[0] = np.nextafter(state.centroid[0], np.inf)

@@ -83,12 +83,20 @@ def launch_workers(args, argv: list[str]) -> int:
     (Ctrl-C in a terminal, ``kill -- -PGID``, a job manager) reaches it only through us. It gets no
     stdin (it would stop in a background group) and, on Linux, the same SIGUSR1 should this process
     die without passing anything on. The exit status of a stopped run is 128 + the first signal.
+
+    mpiexec's output is read here (:mod:`evoseed.job_output`): evoseed's lines go on as they come,
+    MPI's own text goes to the run folder's ``evoseed-mpi.log``. Should the job end abnormally (a rank
+    or mpiexec killed, an exit without a word from evoseed), one line says which process died, how, the
+    last checkpoint and the ``--resume`` command, and the exit status is
+    :data:`evoseed.job_report.EXIT_PROCESS_DIED` (docs/exit_codes.md).
     """
     import signal
     import subprocess
 
     from evoseed.config import load_config, override_budget
     from evoseed.io.files import ensure_output_dir
+    from evoseed.job_output import OutputForwarder, parse_mpi_text
+    from evoseed.job_report import RANKS_FILE_VARIABLE, Ending, RankWatcher, explain_ending, read_ranks, resume_hint
     from evoseed.signals import FORWARDED, received_early
 
     check_worker_count(args.workers)
@@ -106,26 +114,101 @@ def launch_workers(args, argv: list[str]) -> int:
             print("evoseed: already stopping after the current generation", file=sys.stderr, flush=True)
 
     mpiexec = find_mpiexec()
-    command = [mpiexec, "-n", str(args.workers), sys.executable, "-m", "evoseed", *_without_workers(argv)]
-    env, exit_file = _open_mpi_environment() if is_open_mpi(mpiexec) else (None, None)
+    hydra = is_hydra(mpiexec)
+    command = [mpiexec, *(["-print-all-exitcodes"] if hydra else []), "-n", str(args.workers), sys.executable,
+               "-m", "evoseed", *_without_workers(argv)]
+    env, exit_file = _open_mpi_environment() if is_open_mpi(mpiexec) else (dict(os.environ), None)
+    env[RANKS_FILE_VARIABLE] = ranks_file = _temporary_file("evoseed-ranks-")
     previous = {sig: signal.signal(sig, forward) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         if received_early() is not None:  # stopped before anything started
             print("evoseed: stopped as asked, before the run started", file=sys.stderr)
             return 128 + received_early()
-        child = subprocess.Popen(command, stdin=subprocess.DEVNULL, process_group=0, env=env,
-                                 preexec_fn=_signal_on_parent_death)
+        (out_read, out_write), (err_read, err_write) = _lasting_pipe(), _lasting_pipe()
+        try:
+            child = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=out_write, stderr=err_write,
+                                     pass_fds=(out_read, err_read), process_group=0, env=env,
+                                     preexec_fn=_signal_on_parent_death)
+        except BaseException:
+            os.close(out_read)
+            os.close(err_read)
+            raise
+        finally:
+            os.close(out_write)
+            os.close(err_write)
+        output = OutputForwarder(os.fdopen(out_read, "rb"), os.fdopen(err_read, "rb"), sys.stdout, sys.stderr)
+        watcher = RankWatcher(ranks_file)
         if stops:  # a stop that came while mpiexec was starting
             child.send_signal(FORWARDED)
         code = child.wait()
+        output.join(timeout=15)  # the pipes close once every process of the job has ended
+        watcher.stop()
         if exit_file is not None and code == 0:
             code = _first_exit_status(exit_file)
-        return 128 + stops[0] if stops and code == 128 + FORWARDED else code
+        if stops and code == 128 + FORWARDED:
+            ending = Ending(output.held, 128 + stops[0], False)
+        else:
+            outdir = args.resume if args.resume is not None else args.outdir
+            ending = explain_ending(code, child.pid, output.said, output.held, output.traceback,
+                                    parse_mpi_text(output.mpi_lines), watcher.ended, read_ranks(ranks_file),
+                                    resume_hint(outdir) if code else None)
+        _log_mpi_text(args, command, child.pid, output.mpi_lines, ending.abnormal)
+        for line in ending.lines:
+            print(line, file=sys.stderr, flush=True)
+        return ending.code
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        if exit_file is not None:
-            os.unlink(exit_file)
+        for path in (exit_file, ranks_file):
+            if path is not None:
+                os.unlink(path)
+
+
+#: the file in the run folder that keeps MPI's own text of the jobs that printed any
+MPI_LOG = "evoseed-mpi.log"
+
+
+def _log_mpi_text(args, command: list[str], pid: int, lines: list[str], abnormal: bool) -> None:
+    """Append MPI's text to the run folder's :data:`MPI_LOG`: always after an abnormal end, else only
+    if it holds more than Hydra's list of exit codes (printed at every end)."""
+    import time
+
+    from evoseed.job_output import append_log
+
+    if not abnormal and all(" Exit codes: " in line for line in lines):
+        return
+    outdir = args.resume if args.resume is not None else args.outdir
+    header = f"# {time.strftime('%Y-%m-%d %H:%M:%S')} mpiexec pid {pid}: {' '.join(command)}"
+    append_log(os.path.join(outdir, MPI_LOG), header, lines)
+
+
+def _lasting_pipe() -> tuple[int, int]:
+    """A pipe for mpiexec's output that outlives this process: mpiexec holds its read end too (it never
+    reads it), so that should this process die, mpiexec's writes do not fail (Hydra aborts the job on a
+    broken pipe, killing the ranks before the stop that the parent-death signal asks for); the
+    buffer, 1 MiB where Linux allows, holds what the ranks print until they have stopped."""
+    import fcntl
+
+    read, write = os.pipe()
+    try:
+        fcntl.fcntl(write, fcntl.F_SETPIPE_SZ, 1 << 20)
+    except (AttributeError, OSError):
+        pass
+    return read, write
+
+
+def is_hydra(mpiexec: str) -> bool:
+    """Whether ``mpiexec`` is Hydra's (MPICH, Intel MPI, MVAPICH), which takes ``-print-all-exitcodes``."""
+    path = Path(mpiexec)
+    return path.resolve().name == "mpiexec.hydra" or (path.parent / "mpiexec.hydra").exists()
+
+
+def _temporary_file(prefix: str) -> str:
+    import tempfile
+
+    descriptor, path = tempfile.mkstemp(prefix=prefix)
+    os.close(descriptor)
+    return path
 
 
 def is_open_mpi(mpiexec: str) -> bool:
@@ -137,10 +220,7 @@ def _open_mpi_environment() -> tuple[dict, str]:
     """mpiexec's environment under Open MPI, and the file the ranks report their exit status in: as
     with MPICH, ``-w`` beyond the cores oversubscribes (``-w`` is checked already), and a rank's
     non-zero exit (a stop, a refused set-up) is reported by evoseed itself, not by Open MPI."""
-    import tempfile
-
-    descriptor, exit_file = tempfile.mkstemp(prefix="evoseed-exit-")
-    os.close(descriptor)
+    exit_file = _temporary_file("evoseed-exit-")
     env = {"PRTE_MCA_rmaps_default_mapping_policy": ":oversubscribe", **os.environ,
            "PRTE_MCA_state_base_error_non_zero_exit": "0", EXIT_FILE_VARIABLE: exit_file}
     return env, exit_file
