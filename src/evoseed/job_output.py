@@ -178,7 +178,8 @@ class OutputForwarder:
     def _pump(self, pipe, out, is_stderr: bool) -> None:
         sorter = LineSorter()
         for raw in iter(pipe.readline, b""):
-            for line in split_interleaved(raw.decode(errors="replace")):
+            raw = raw.replace(b"\0", b"")  # Open MPI ends some notices with their C string's NUL
+            for line in split_interleaved(raw.decode(errors="replace")) if raw else ():
                 self._take(sorter.feed(line), out, is_stderr)
         self._take(sorter.close(), out, is_stderr)
         pipe.close()
