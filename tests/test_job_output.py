@@ -147,7 +147,8 @@ RANKS = [RankProcess(0, 5888, "vm"), RankProcess(1, 5889, "vm"), RankProcess(2, 
 
 def test_the_rank_that_died_is_the_first_to_end_not_the_banners():
     report = MpiReport(banner_pid=5888, wait_statuses=[9, 9, 9], exit_string_signal=9)
-    assert who_died(report, [RANKS[1], RANKS[0], RANKS[2]], RANKS) == "rank 1 (pid 5889) was killed by signal 9 (SIGKILL)"
+    assert who_died(report, [RANKS[1], RANKS[0], RANKS[2]], RANKS) == \
+        "rank 1 (pid 5889) was killed by signal 9 (SIGKILL)"
 
 
 def test_without_the_order_the_rank_not_killed_by_the_clean_up():
@@ -310,7 +311,7 @@ def test_a_ranks_own_error_is_kept_with_the_resume_hint(tmp_path, kind, code):
 
 def test_a_run_that_ends_well_leaves_no_mpi_log(tmp_path):
     config, out = small_config(tmp_path), tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "evoseed", "train", "-f", str(config), "-d", str(out), "-q", "-w", "2"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([sys.executable, "-m", "evoseed", "train", "-f", str(config), "-d", str(out), "-q",
+                           "-w", "2"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
     assert not (out / "evoseed-mpi.log").exists()

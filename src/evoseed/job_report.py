@@ -14,7 +14,6 @@ import os
 import select
 import signal
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,8 +70,8 @@ class RankWatcher:
     """Notes the order in which the ranks of this machine end (a thread polling pidfds; elsewhere
     than Linux, nothing). :attr:`ended` lists the ranks, first to end first."""
 
-    def __init__(self, ranks_file: str):
-        self.ranks_file = ranks_file
+    def __init__(self, ranks_file: str, count: int):
+        self.ranks_file, self.count = ranks_file, count
         self.ended: list[RankProcess] = []
         self._done = threading.Event()
         self._thread = threading.Thread(target=self._watch, daemon=True)
@@ -85,7 +84,7 @@ class RankWatcher:
         host = socket.gethostname()
         poller, open_fds, seen = select.poll(), {}, set()
         while not self._done.is_set():
-            for r in read_ranks(self.ranks_file):
+            for r in read_ranks(self.ranks_file) if len(seen) < self.count else ():
                 if r in seen or r.host != host:
                     continue
                 seen.add(r)
@@ -143,7 +142,8 @@ def checkpoint_phrase(outdir: str) -> str | None:
     start = seeds[len(finished)]
     if not finished:
         return f"the run has no checkpoint yet: --resume starts seed {start} from generation 1"
-    return f"seed {finished[-1]} is finished and seed {start} has no checkpoint yet: --resume starts it from generation 1"
+    return (f"seed {finished[-1]} is finished and seed {start} has no checkpoint yet: --resume starts it from "
+            f"generation 1")
 
 
 def resume_hint(outdir: str) -> str | None:

@@ -137,7 +137,7 @@ def launch_workers(args, argv: list[str]) -> int:
             os.close(out_write)
             os.close(err_write)
         output = OutputForwarder(os.fdopen(out_read, "rb"), os.fdopen(err_read, "rb"), sys.stdout, sys.stderr)
-        watcher = RankWatcher(ranks_file)
+        watcher = RankWatcher(ranks_file, args.workers)
         if stops:  # a stop that came while mpiexec was starting
             child.send_signal(FORWARDED)
         code = child.wait()
