@@ -14,6 +14,7 @@ import os
 import select
 import signal
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -68,11 +69,14 @@ def read_ranks(path: str) -> list[RankProcess]:
 
 class RankWatcher:
     """Notes the order in which the ranks of this machine end (a thread polling pidfds; elsewhere
-    than Linux, nothing). :attr:`ended` lists the ranks, first to end first."""
+    than Linux, nothing). :attr:`ended` lists the ranks, first to end first. The pidfds also let
+    the launcher signal the ranks still running (never a process that merely took a dead one's pid)."""
 
     def __init__(self, ranks_file: str, count: int):
         self.ranks_file, self.count = ranks_file, count
         self.ended: list[RankProcess] = []
+        self._alive: dict[int, RankProcess] = {}  # pidfd -> rank
+        self._lock = threading.Lock()
         self._done = threading.Event()
         self._thread = threading.Thread(target=self._watch, daemon=True)
         if hasattr(os, "pidfd_open"):
@@ -82,7 +86,7 @@ class RankWatcher:
         import socket
 
         host = socket.gethostname()
-        poller, open_fds, seen = select.poll(), {}, set()
+        poller, seen = select.poll(), set()
         while not self._done.is_set():
             for r in read_ranks(self.ranks_file) if len(seen) < self.count else ():
                 if r in seen or r.host != host:
@@ -93,20 +97,56 @@ class RankWatcher:
                 except OSError:  # already gone
                     self.ended.append(r)
                     continue
-                open_fds[fd] = r
+                with self._lock:
+                    self._alive[fd] = r
                 poller.register(fd, select.POLLIN)
             for fd, _ in poller.poll(100):  # ready: that process has ended
                 poller.unregister(fd)
+                with self._lock:
+                    self.ended.append(self._alive.pop(fd))
+                    os.close(fd)
+        with self._lock:
+            for fd in self._alive:
                 os.close(fd)
-                self.ended.append(open_fds.pop(fd))
-        for fd in open_fds:
-            os.close(fd)
+            self._alive.clear()
+
+    def signal_alive(self, signum: int) -> None:
+        """Send ``signum`` to every rank still running."""
+        with self._lock:
+            for fd in self._alive:
+                try:
+                    signal.pidfd_send_signal(fd, signum)
+                except OSError:
+                    pass
+
+    def wait_all_ended(self, timeout: float) -> bool:
+        """Wait until no registered rank is running, at most ``timeout`` s; whether none is."""
+        deadline = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                if not self._alive:
+                    return True
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.05)
 
     def stop(self) -> None:
         """Stop watching (after the last process has ended, or gave up waiting)."""
         self._done.set()
         if self._thread.is_alive():
             self._thread.join(2)
+
+
+def end_orphans(watcher: RankWatcher, stop_signal: int, grace: float = 30) -> None:
+    """After mpiexec died: the ranks it leaves running (Open MPI's live on) are asked to stop
+    (``stop_signal``: they finish the generation and write its checkpoint), then killed after
+    ``grace`` seconds, so that no process is left behind and the checkpoint named is the last one."""
+    if watcher.wait_all_ended(2):  # MPICH's proxies end them at once
+        return
+    watcher.signal_alive(stop_signal)
+    if not watcher.wait_all_ended(grace):
+        watcher.signal_alive(signal.SIGKILL)
+        watcher.wait_all_ended(5)
 
 
 # -- the checkpoint ---------------------------------------------------------------------------------

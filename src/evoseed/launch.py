@@ -96,7 +96,8 @@ def launch_workers(args, argv: list[str]) -> int:
     from evoseed.config import load_config, override_budget
     from evoseed.io.files import ensure_output_dir
     from evoseed.job_output import OutputForwarder, parse_mpi_text
-    from evoseed.job_report import RANKS_FILE_VARIABLE, Ending, RankWatcher, explain_ending, read_ranks, resume_hint
+    from evoseed.job_report import (RANKS_FILE_VARIABLE, Ending, RankWatcher, end_orphans, explain_ending, read_ranks,
+                                    resume_hint)
     from evoseed.signals import FORWARDED, received_early
 
     check_worker_count(args.workers)
@@ -141,6 +142,8 @@ def launch_workers(args, argv: list[str]) -> int:
         if stops:  # a stop that came while mpiexec was starting
             child.send_signal(FORWARDED)
         code = child.wait()
+        if code < 0:  # mpiexec itself killed
+            end_orphans(watcher, FORWARDED)
         output.join(timeout=15)  # the pipes close once every process of the job has ended
         watcher.stop()
         if exit_file is not None and code == 0:
