@@ -19,7 +19,7 @@ from evoseed.job_report import (EXIT_PROCESS_DIED, MpiReport, RankProcess, check
                                 who_died)
 from evoseed.record import LOG_FIELDS
 
-from test_resume import processes_mentioning
+from test_resume import Watched, processes_mentioning
 from test_train import small_config
 
 # -- recorded samples (MPICH 5.0.2 / Hydra with -print-all-exitcodes; Open MPI 5.0.11, PyPI wheels) ----
@@ -315,3 +315,21 @@ def test_a_run_that_ends_well_leaves_no_mpi_log(tmp_path):
                            "-w", "2"], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
     assert not (out / "evoseed-mpi.log").exists()
+
+
+def test_killed_launcher_still_lets_the_ranks_stop_with_their_files(tmp_path):
+    """SIGKILL of the launcher while the ranks print a line a generation: mpiexec keeps writing into
+    its pipes (it holds their read ends too), so Hydra does not abort on a broken pipe, and the
+    parent-death stop still writes the files and checkpoint of the generation after the last printed."""
+    config, out = small_config(tmp_path), tmp_path / "out"
+    run_ = Watched("train", "-f", config, "-d", out, "--maxmsteps", BUDGET, "-w", 2)
+    run_.wait_for_generation(10)
+    run_.proc.kill()
+    run_.finish(timeout=30)
+    deadline = time.monotonic() + 30
+    while processes_mentioning(str(out)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not processes_mentioning(str(out)), "processes left behind"
+    meta, _ = load_checkpoint(out / "checkpointS1.npz")
+    assert meta["generation"] > 10 and not meta["finished"]  # the stop's, not generation 10's periodic one
+    assert len(np.load(out / "statS1.npy").reshape(-1, 6)) == meta["generation"]
