@@ -16,7 +16,7 @@ import pytest
 from evoseed.io.checkpoint import load_checkpoint, save_checkpoint
 from evoseed.job_output import MPI, OURS, classify, parse_mpi_text, split_interleaved
 from evoseed.job_report import (EXIT_PROCESS_DIED, MpiReport, RankProcess, checkpoint_phrase, explain_ending,
-                                who_died)
+                                resume_hint, who_died)
 from evoseed.record import LOG_FIELDS
 
 from test_resume import Watched, processes_mentioning
@@ -193,6 +193,8 @@ def _checkpoint(folder, seed, generation, finished):
 
 def test_checkpoint_phrase(tmp_path):
     assert checkpoint_phrase(str(tmp_path)) is None  # no run there: nothing to resume
+    assert resume_hint(str(tmp_path)) == f"{tmp_path} holds no run yet (no evoseed-run.json): the same command " \
+                                         f"starts it again"
     (tmp_path / "evoseed-run.json").write_text('{"config": "a.ini", "seed": 3, "replications": 2}')
     assert checkpoint_phrase(str(tmp_path)) == "the run has no checkpoint yet: --resume starts seed 3 from generation 1"
     _checkpoint(tmp_path, 3, 40, True)

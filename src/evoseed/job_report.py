@@ -187,10 +187,11 @@ def checkpoint_phrase(outdir: str) -> str | None:
 
 
 def resume_hint(outdir: str) -> str | None:
-    """"CHECKPOINT; continue with: evoseed train --resume DIR", or None if there is nothing to resume."""
+    """"CHECKPOINT; continue with: evoseed train --resume DIR", or, if ``outdir`` holds no run yet (the
+    job died while starting), that the same command starts it again."""
     phrase = checkpoint_phrase(outdir)
     if phrase is None:
-        return None
+        return f"{Path(outdir)} holds no run yet (no evoseed-run.json): the same command starts it again"
     return f"{phrase}; continue with: evoseed train --resume {Path(outdir)}"
 
 
