@@ -157,6 +157,10 @@ def parse_mpi_text(lines: list[str]) -> MpiReport:
 # -- the pipes -------------------------------------------------------------------------------------
 
 
+#: MPI lines kept for the log and the facts (the first ones; the rest are dropped)
+MAX_MPI_LINES = 10_000
+
+
 class OutputForwarder:
     """Reads mpiexec's stdout and stderr (binary files) in two threads: our lines go to ``stdout`` / ``stderr``
     as they come (unchanged, flushed), MPI's are kept in :attr:`mpi_lines`. A rank's one-line error
@@ -169,6 +173,7 @@ class OutputForwarder:
         self.held: list[str] = []
         self.said = False
         self.traceback = False
+        self._closed: set = set()
         self._lock = threading.Lock()
         self._threads = [threading.Thread(target=self._pump, args=(pipe, out, is_stderr), daemon=True)
                          for pipe, out, is_stderr in ((job_stdout, stdout, False), (job_stderr, stderr, True))]
@@ -188,7 +193,8 @@ class OutputForwarder:
         for kind, line in sorted_lines:
             if kind == MPI:
                 with self._lock:
-                    self.mpi_lines.append(line.rstrip("\r\n"))
+                    if len(self.mpi_lines) < MAX_MPI_LINES:
+                        self.mpi_lines.append(line.rstrip("\r\n"))
                 continue
             if is_stderr and line.startswith("evoseed: "):
                 self.said = True
@@ -197,8 +203,12 @@ class OutputForwarder:
                     with self._lock:
                         self.held.append(line.rstrip("\r\n"))
                     continue
-            out.write(line)
-            out.flush()
+            if out not in self._closed:
+                try:
+                    out.write(line)
+                    out.flush()
+                except (OSError, ValueError):  # our own output closed (| head): go on reading, so the job runs on
+                    self._closed.add(out)
 
     def join(self, timeout: float) -> None:
         """Wait until both pipes are closed (every process writing to them has ended), at most ``timeout`` s."""
