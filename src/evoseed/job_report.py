@@ -69,11 +69,13 @@ def read_ranks(path: str) -> list[RankProcess]:
 
 class RankWatcher:
     """Notes the order in which the ranks of this machine end (a thread polling pidfds; elsewhere
-    than Linux, nothing). :attr:`ended` lists the ranks, first to end first. The pidfds also let
+    than Linux, nothing). :attr:`ended` lists the ranks, first to end first. Once every rank is
+    registered the ranks file is removed (a launcher killed later leaves nothing in /tmp). The pidfds also let
     the launcher signal the ranks still running (never a process that merely took a dead one's pid)."""
 
     def __init__(self, ranks_file: str, count: int):
         self.ranks_file, self.count = ranks_file, count
+        self.ranks: list[RankProcess] = []  # registered so far
         self.ended: list[RankProcess] = []
         self._alive: dict[int, RankProcess] = {}  # pidfd -> rank
         self._lock = threading.Lock()
@@ -92,6 +94,9 @@ class RankWatcher:
                 if r in seen or r.host != host:
                     continue
                 seen.add(r)
+                self.ranks.append(r)
+                if len(seen) == self.count:  # every rank is known: the file is not needed any more
+                    _unlink(self.ranks_file)
                 try:
                     fd = os.pidfd_open(r.pid)
                 except OSError:  # already gone
@@ -135,6 +140,13 @@ class RankWatcher:
         self._done.set()
         if self._thread.is_alive():
             self._thread.join(2)
+
+
+def _unlink(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
 
 
 def end_orphans(watcher: RankWatcher, stop_signal: int, grace: float = 30) -> None:

@@ -153,7 +153,8 @@ def launch_workers(args, argv: list[str]) -> int:
         else:
             outdir = args.resume if args.resume is not None else args.outdir
             ending = explain_ending(code, child.pid, output.said, output.held, output.traceback,
-                                    parse_mpi_text(output.mpi_lines), watcher.ended, read_ranks(ranks_file),
+                                    parse_mpi_text(output.mpi_lines), watcher.ended,
+                                    watcher.ranks or read_ranks(ranks_file),
                                     resume_hint(outdir) if code else None)
         _log_mpi_text(args, command, child.pid, output.mpi_lines, ending.abnormal)
         for line in ending.lines:
@@ -163,7 +164,7 @@ def launch_workers(args, argv: list[str]) -> int:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         for path in (exit_file, ranks_file):
-            if path is not None:
+            if path is not None and os.path.exists(path):
                 os.unlink(path)
 
 
