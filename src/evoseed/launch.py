@@ -78,7 +78,8 @@ def launch_workers(args, argv: list[str]) -> int:
     Every SIGINT/SIGTERM sent to this process is passed on to mpiexec as SIGUSR1
     (:data:`evoseed.signals.FORWARDED`), which MPICH and Open MPI pass on to every rank without a word;
     the ranks then stop together after the current generation and write its files and checkpoint.
-    A second or third Ctrl-C changes nothing (mpiexec would take a second SIGINT as "abort now").
+    A second or third Ctrl-C changes nothing (mpiexec would take a second SIGINT as "abort now"); rank 0
+    says at once after which generation the run stops, and again once for a second signal.
     mpiexec runs in a process group of its own, so that a signal sent to this command's group
     (Ctrl-C in a terminal, ``kill -- -PGID``, a job manager) reaches it only through us. It gets no
     stdin (it would stop in a background group) and, on Linux, the same SIGUSR1 should this process
@@ -109,10 +110,8 @@ def launch_workers(args, argv: list[str]) -> int:
 
     def forward(signum, _frame):
         stops.append(signum)
-        if child is not None:
-            child.send_signal(FORWARDED)  # every time: harmless to the ranks, and sure to arrive
-        if len(stops) == 2:
-            print("evoseed: already stopping after the current generation", file=sys.stderr, flush=True)
+        if child is not None:  # every time: rank 0 answers each (evoseed.signals.StopRequest), sure to arrive
+            child.send_signal(FORWARDED)
 
     mpiexec = find_mpiexec()
     hydra = is_hydra(mpiexec)
