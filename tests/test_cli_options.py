@@ -15,20 +15,7 @@ import pytest
 
 from evoseed.cli import main
 
-SMALL_INI = """[ADAPT]
-environment = ErDpole
-maxmsteps = 0.01
-sampleSize = 3
-sameenvcond = 1
-[POLICY]
-ntrials = 1
-nttrials = 2
-maxsteps = 50
-nhiddens = 3
-bias = 1
-architecture = 3
-afunction = 3
-"""
+from test_cli_inputs import SMALL_INI  # the small config the CLI tests share
 
 
 @pytest.fixture(autouse=True)
@@ -322,12 +309,12 @@ sampleSize = 1
 ntrials = 1
 nttrials = 1
 maxsteps = 5
-nhiddens = 4
+nhiddens = 3
 bias = 1
-out_type = 3
+out_type = 2
 architecture = 0
 afunction = 2
-"""
+"""  # the network of tests/test_gym.py's trainings: its compiled code is shared
 
 
 def run_in(folder, *args):
