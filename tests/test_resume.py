@@ -163,7 +163,8 @@ def test_repeated_stop_signals_keep_the_run(tmp_path, uninterrupted, signals, to
     stopped = [line for line in stderr.splitlines() if line.startswith("evoseed: stopped as asked")]
     assert len(stopped) == 1 and f"--resume {out}" in stopped[0], stderr
     assert_stop_lines(stderr, repeated=True)
-    assert not any(word in stdout + stderr for word in HYDRA_CHATTER), stdout[-500:] + stderr
+    mpi_lines = [line for line in (stdout + stderr).splitlines() if not line.startswith("evoseed: ")]  # ours say Ctrl-C
+    assert not any(word in line for line in mpi_lines for word in HYDRA_CHATTER), stdout[-500:] + stderr
     generation = run_.generations_done()
     meta, _ = load_checkpoint(out / "checkpointS1.npz")
     assert meta["generation"] == generation and not meta["finished"]  # the last generation printed is kept
