@@ -126,7 +126,8 @@ def test_random_commands_end_in_0_or_2_without_a_traceback_and_keep_earlier_resu
     maybe = lambda *words: list(words) if data.draw(st.integers(0, 4)) < 4 else []  # noqa: E731 - most of the time
     extra = sum(data.draw(st.lists(words(root, chosen, folder, genotype), max_size=3), "words"), [])
     if command == "resume":  # budgets at most the finished run's: nothing to continue
-        argv = ["train", "--resume", str(folder), *[w for w in extra if w not in ("--maxmsteps", "--max-generations", "-w")]]
+        budgets = ("--maxmsteps", "--max-generations", "-w")
+        argv = ["train", "--resume", str(folder), *[w for w in extra if w not in budgets]]
     elif command == "train":  # one generation of at most one seed; into the earlier folder, its seed
         target = data.draw(st.sampled_from([fresh, folder]))
         argv = ["train", *maybe("-f", str(chosen)), "-d", str(target), *[w for w in extra if w not in ("-w", "-n")],

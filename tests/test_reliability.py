@@ -209,7 +209,8 @@ def test_a_stop_is_acknowledged_at_once_and_comes_after_that_generation(tmp_path
     assert lines[-1].startswith(f"evoseed: stopped as asked after generation {announced};")
     # the second Ctrl-C, if it came before the run ended, is answered once; it changes nothing
     assert lines[1:-1] in ([], [f"evoseed: already stopping after generation {announced}"]), lines
-    assert np.load(out / "statS1.npy").size // 6 == announced == load_checkpoint(out / "checkpointS1.npz")[0]["generation"]
+    checkpointed = load_checkpoint(out / "checkpointS1.npz")[0]["generation"]
+    assert np.load(out / "statS1.npy").size // 6 == announced == checkpointed
     assert sum(1 for line in stdout.splitlines() if line.startswith("gen ")) == announced
 
 

@@ -192,8 +192,7 @@ class Run:
             best_generalisation=state.best_gen_fitness, mean_sample_fitness=info["mean_fitness"],
             centroid_fitness=samples.centroid_fitness, best_sample_fitness=info["best_sample_fitness"],
             seconds=end - start - carried_out + carried_in, noise_s=times.noise, evaluate_s=times.evaluate,
-            wait_s=times.wait,
-            comm_s=times.comm, update_s=update_s,
+            wait_s=times.wait, comm_s=times.comm, update_s=update_s,
             idle_share=_idle_share(*rank_seconds), nan_fitness=info["nan_count"],
             generation_steps=state.steps - steps_before, tested=tested)
         self._carried_seconds = carried_out
@@ -342,9 +341,9 @@ def _setup(config_path: str | None, folder: RunFolder, comm, maxmsteps: float | 
             cap = manifest.get("max_generations")
             for s in seeds:
                 folder.refuse_resume_without_checkpoint(s, manifest["config"])
-                loaded = folder.read_checkpoint(s, config, task.nparams)
-                finished = finished and loaded is not None and (
-                    loaded[0]["steps"] >= config.adapt.maxsteps_total or (cap is not None and loaded[0]["generation"] >= cap))
+                meta = (folder.read_checkpoint(s, config, task.nparams) or ({},))[0]
+                finished = finished and bool(meta) and (meta["steps"] >= config.adapt.maxsteps_total
+                                                        or (cap is not None and meta["generation"] >= cap))
         elif not overwrite:
             folder.refuse_to_overwrite(seed, replications)
         return finished
