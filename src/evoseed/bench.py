@@ -1,4 +1,4 @@
-"""``evoseed bench``: figures that README.md quotes, measured, never asserted in tests.
+"""``evoseed bench``: figures that docs/results.md quotes, measured, never asserted in tests.
 
 ``rollout``: environment steps per second of CPU time (one core; the process's own time, so other
 jobs on a shared machine count less) of the compiled LSTM + ErDpole rollouts (the scalar kernel and

@@ -114,7 +114,7 @@ class _OwnOptionsParser(argparse.ArgumentParser):
 
 def _add_bench_parsers(commands) -> None:
     """``evoseed bench WHAT``: one sub-parser a benchmark, holding only the options it takes."""
-    bench = commands.add_parser("bench", help="measure speed (figures quoted in README.md)")
+    bench = commands.add_parser("bench", help="measure speed (figures quoted in docs/results.md)")
     whats = bench.add_subparsers(dest="what", required=True, metavar="what", parser_class=_OwnOptionsParser,
                                  help="the benchmark (evoseed bench WHAT -h: its options)")
     p = {name: whats.add_parser(name, help=text, description=text) for name, text in BENCH_HELP.items()}

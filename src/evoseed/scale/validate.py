@@ -6,7 +6,7 @@
   The runs log wall seconds on a shared machine; the model is given in both clocks, CPU seconds
   (what a dedicated core would give) and wall seconds measured in the same session as the costs.
 - The published 4-core result of the mpi4py version the project improves on: 38% less time on 4
-  cores than on 1 (README.md, Performance), a speedup of 1 / (1 - 0.38) = 1.61.
+  cores than on 1 (docs/results.md, section 7), a speedup of 1 / (1 - 0.38) = 1.61.
 """
 
 from __future__ import annotations
