@@ -1,10 +1,10 @@
 """evoseed: the OpenAI evolution strategy (Salimans et al. 2017) run in parallel over MPI with
 shared random seeds, compatible with evorobotpy's configs and files."""
 
-import hashlib
-import os
-import sys
-from pathlib import Path
+import hashlib as _hashlib
+import os as _os
+import sys as _sys
+from pathlib import Path as _Path
 
 __version__ = "0.1.0"
 
@@ -20,14 +20,14 @@ def _point_numba_cache() -> None:
     calls from another module does; a folder per source hash makes any change a clean recompile
     (and keeps the cache out of a possibly read-only site-packages). NUMBA_CACHE_DIR wins if set.
     """
-    if "NUMBA_CACHE_DIR" in os.environ:
+    if "NUMBA_CACHE_DIR" in _os.environ:
         return
-    here = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
+    here = _Path(__file__).resolve().parent
+    digest = _hashlib.sha256()
     for rel in _COMPILED_SOURCES:
         digest.update((here / rel).read_bytes())
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    os.environ["NUMBA_CACHE_DIR"] = str(base / "evoseed" / f"numba-{digest.hexdigest()[:16]}")
+    base = _Path(_os.environ.get("XDG_CACHE_HOME") or _Path.home() / ".cache")
+    _os.environ["NUMBA_CACHE_DIR"] = str(base / "evoseed" / f"numba-{digest.hexdigest()[:16]}")
 
 
 def _prefer_full_vector_width() -> None:
@@ -38,7 +38,7 @@ def _prefer_full_vector_width() -> None:
     the vectors changes, not an operation, so every result is the same double. NUMBA_CPU_FEATURES
     wins if set; nothing changes if numba has already compiled something in this process.
     """
-    if "NUMBA_CPU_FEATURES" in os.environ:
+    if "NUMBA_CPU_FEATURES" in _os.environ:
         return
     import llvmlite.binding as llvm
 
@@ -46,10 +46,10 @@ def _prefer_full_vector_width() -> None:
     if not features.get("avx512f"):
         return
     wide = features.flatten() + ",-prefer-256-bit"
-    numba = sys.modules.get("numba")
+    numba = _sys.modules.get("numba")
     if numba is None:
-        os.environ["NUMBA_CPU_FEATURES"] = wide
-    elif "_toplevel_target_context" not in sys.modules["numba.core.registry"].cpu_target.__dict__:
+        _os.environ["NUMBA_CPU_FEATURES"] = wide
+    elif "_toplevel_target_context" not in _sys.modules["numba.core.registry"].cpu_target.__dict__:
         numba.config.CPU_FEATURES = wide
 
 
@@ -67,3 +67,7 @@ def __getattr__(name):
 
 
 __all__ = ["OpenAIES", "ESState", "__version__"]
+
+
+def __dir__():
+    return sorted(__all__)  # the API, which __getattr__ imports on first use

@@ -71,12 +71,6 @@ _compile = njit(cache=True, error_model="numpy", inline="always")
 
 
 @_compile
-def round_to_integer(v):
-    """The integer nearest v (ties to even), as a double; exact for |v| < 2^51."""
-    return (v + _ROUNDER) - _ROUNDER
-
-
-@_compile
 def sincos(x):
     """(sin x, cos x) from one range reduction; nan for |x| > TRIG_LIMIT and non-finite x.
 
