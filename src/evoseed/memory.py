@@ -20,6 +20,7 @@ It is an estimate within a factor of about two, there to refuse the impossible, 
 
 from __future__ import annotations
 
+import math
 import os
 
 from evoseed.errors import ConfigError
@@ -67,11 +68,12 @@ def ranks_on_this_machine(size: int) -> int:
 
 
 def _size(n: float) -> str:
-    for unit in ("bytes", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if n < 1024 or unit == "PiB":
-            return f"{n:.0f} {unit}" if unit == "bytes" else f"{n:.1f} {unit}"
-        n /= 1024
-    raise AssertionError
+    """``181.9 TiB``: ``n`` bytes in the largest binary unit below it."""
+    units = ("KiB", "MiB", "GiB", "TiB", "PiB")
+    if n < 1024:
+        return f"{n:.0f} bytes"
+    k = min(int(math.log(n, 1024)), len(units))
+    return f"{n / 1024 ** k:.1f} {units[k - 1]}"
 
 
 def check_memory(config, nparams: int, size: int = 1) -> None:

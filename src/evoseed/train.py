@@ -55,6 +55,11 @@ def _idle_share(*rank_seconds: np.ndarray) -> float:
     return float(idle / (len(rank_seconds[0]) * busiest)) if busiest > 0 else 0.0
 
 
+def is_finished(steps: int, generation: int, max_steps: int, max_generations: int | None) -> bool:
+    """Whether a run at ``steps`` and ``generation`` has spent its budget or reached its generation cap."""
+    return steps >= max_steps or (max_generations is not None and generation >= max_generations)
+
+
 class Run:
     """One seed of a training run on this rank."""
 
@@ -125,7 +130,7 @@ class Run:
     @property
     def finished(self) -> bool:
         s = self.es.state
-        return s.steps >= self.max_steps or (self.max_generations is not None and s.generation >= self.max_generations)
+        return is_finished(s.steps, s.generation, self.max_steps, self.max_generations)
 
     # -- one generation --------------------------------------------------------------------------
 
@@ -161,15 +166,12 @@ class Run:
         if tested:
             read_stop = lambda: self.stop.read(g + 1)  # noqa: E731 - the test is g's last phase
             if self._next_generation_certain():
-                t_phase = time.perf_counter()
                 test, following = self.evaluator.test_and_next_samples(x_gen, es, stop=read_stop)
                 stop = stop or following.stop_requested
                 if stop:  # the run stops after this generation: a resume runs them again; their time was spent here
                     times, rank_seconds = times + following.times, rank_seconds + [following.rank_seconds]
-                else:
-                    self._next_samples = following
-                    both = following.steps + test.steps
-                    carried_out = (time.perf_counter() - t_phase) * (following.steps / both if both else 0.0)
+                else:  # their share of the phase is the next generation's
+                    self._next_samples, carried_out = following, following.times.total
             else:
                 test = self.evaluator.generalisation(x_gen, state.generation, stop=read_stop)
                 stop = stop or test.stop_requested
@@ -342,8 +344,8 @@ def _setup(config_path: str | None, folder: RunFolder, comm, maxmsteps: float | 
             for s in seeds:
                 folder.refuse_resume_without_checkpoint(s, manifest["config"])
                 meta = (folder.read_checkpoint(s, config, task.nparams) or ({},))[0]
-                finished = finished and bool(meta) and (meta["steps"] >= config.adapt.maxsteps_total
-                                                        or (cap is not None and meta["generation"] >= cap))
+                finished = finished and bool(meta) and is_finished(meta["steps"], meta["generation"],
+                                                                   config.adapt.maxsteps_total, cap)
         elif not overwrite:
             folder.refuse_to_overwrite(seed, replications)
         return finished

@@ -30,6 +30,10 @@ class PhaseTimes:
     def __add__(self, other: PhaseTimes) -> PhaseTimes:
         return PhaseTimes(*(getattr(self, f.name) + getattr(other, f.name) for f in fields(self)))
 
+    @property
+    def total(self) -> float:
+        return sum(getattr(self, f.name) for f in fields(self))
+
     def scaled(self, share: float) -> PhaseTimes:
         """``share`` of every figure: the part of a phase that two generations share (the test of one,
         the samples of the next) that falls to one of them."""

@@ -56,16 +56,13 @@ class RunFolder:
                                f"continue it with --resume {self.path}, write to another folder with -d, or "
                                f"replace it with --overwrite")
 
-    def remove_temporary_files(self, seeds: range) -> list[str]:
+    def remove_temporary_files(self, seeds: range) -> None:
         """Remove the temporary files a run of these seeds left when it was killed mid-write (its
-        lock held: no run of them is writing now); returns their names."""
-        removed = []
+        lock held: no run of them is writing now)."""
         for path in self.path.glob(".*"):
             match = _TEMPORARY.fullmatch(path.name)
             if match and int(match.group(1)) in seeds and path.is_file():
                 path.unlink(missing_ok=True)
-                removed.append(path.name)
-        return sorted(removed)
 
     def copy_config(self, config: Config) -> None:
         """Put the config used next to the results (the original bytes, comments included)."""
