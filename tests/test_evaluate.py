@@ -4,11 +4,12 @@ whatever the chunks; the wire format decodes what it encodes."""
 import numpy as np
 import pytest
 
-import evoseed.evaluation.evaluator as evaluator_module
 from evoseed import keys
 from evoseed.config import parse_config
 from evoseed.es import OpenAIES
+from evoseed.es.strategy import RankShare
 from evoseed.evaluation import Evaluator
+from evoseed.evaluation import plan as plan_module
 from evoseed.evaluation.schedule import PhaseChunks
 from evoseed.evaluation.wire import Report, own_message, place_reports
 from evoseed.reductions import mean_of
@@ -35,9 +36,9 @@ def _by_evaluator(task, evaluator, generations=3):
     es = OpenAIES(task.initial_params(3), pairs=5, noise_std=0.02, stepsize=0.01, seed=3)
     out = []
     for _ in range(generations):
-        s = evaluator.samples_and_centroid(es)
+        s, _ = evaluator.evaluate(es.keyed_candidates())
         x = es.generalisation_candidate(s.fitness, s.centroid_fitness)
-        test = evaluator.generalisation(x, es.state.generation + 1)
+        _, test = evaluator.evaluate(test=(x, es.state.generation + 1))
         out.append((s.fitness.copy(), s.centroid_fitness, s.steps, test.fitness, test.steps))
         es.tell(s.fitness, centroid_fitness=s.centroid_fitness)
     return out
@@ -69,13 +70,13 @@ def _by_hand(task, same, generations=3):
 def test_evaluator_equals_the_computation_by_hand(monkeypatch, same, candidate_bytes):
     """candidate_bytes = 1 caps chunks at (6 - 4) candidates' items, so chunks cut through pairs."""
     if candidate_bytes is not None:
-        monkeypatch.setattr(evaluator_module, "CANDIDATE_BYTES", candidate_bytes)
+        monkeypatch.setattr(plan_module, "CANDIDATE_BYTES", candidate_bytes)
     task = Task(parse_config(CONFIG.format(same=same), "e.ini"))
     evaluator = Evaluator(task, 3, SerialCommunicator())
     for got, want in zip(_by_evaluator(task, evaluator), _by_hand(task, same)):
         np.testing.assert_array_equal(got[0], want[0])
         assert got[1:] == want[1:]
-    assert len(set(np.diff(evaluator.sample_chunks.edges[0]).tolist())) > 1  # really several chunk sizes
+    assert len(set(np.diff(evaluator.chunks("samples", 5).edges[0]).tolist())) > 1  # really several chunk sizes
 
 
 def _by_evaluator_folded(task, evaluator, generations=3):
@@ -83,12 +84,12 @@ def _by_evaluator_folded(task, evaluator, generations=3):
     (the update first, as the training does)."""
     es = OpenAIES(task.initial_params(3), pairs=5, noise_std=0.02, stepsize=0.01, seed=3)
     out = []
-    s = evaluator.samples_and_centroid(es)
+    s, _ = evaluator.evaluate(es.keyed_candidates())
     for _ in range(generations):
-        x = np.array(es.generalisation_candidate(s.fitness, s.centroid_fitness))
-        es.tell(s.fitness, centroid_fitness=s.centroid_fitness)
-        test, following = evaluator.test_and_next_samples(x, es)
+        x = np.array(es.tell(s.fitness, centroid_fitness=s.centroid_fitness)["test_candidate"])
+        following, test = evaluator.evaluate(es.keyed_candidates(), (x, es.state.generation))
         out.append((s.fitness.copy(), s.centroid_fitness, s.steps, test.fitness, test.steps))
+        np.testing.assert_array_equal(np.sort(following.pairs_here), np.arange(5))  # each pair once
         s = following
     return out
 
@@ -99,45 +100,39 @@ def test_test_run_with_the_next_samples_equals_the_computation_by_hand(monkeypat
     """One phase of the next samples + this test: chunks that hold both cut between them, candidates
     and the test genotype share the lanes; every fitness and step count as computed by hand."""
     if candidate_bytes is not None:
-        monkeypatch.setattr(evaluator_module, "CANDIDATE_BYTES", candidate_bytes)
+        monkeypatch.setattr(plan_module, "CANDIDATE_BYTES", candidate_bytes)
     task = Task(parse_config(CONFIG.format(same=same), "f.ini"))
-    evaluator = Evaluator(task, 3, SerialCommunicator(), "reduce")
+    evaluator = Evaluator(task, 3, SerialCommunicator())
     for got, want in zip(_by_evaluator_folded(task, evaluator), _by_hand(task, same)):
         np.testing.assert_array_equal(got[0], want[0])
         assert got[1:] == want[1:]
-    split = evaluator.sample_chunks.items
-    edges = evaluator.folded_chunks.edges[0]
+    split = evaluator.chunks("samples", 5).items
+    edges = evaluator.chunks("folded", 5).edges[0]
     assert any(lo < split < hi for lo, hi in zip(edges[:-1], edges[1:]))  # a chunk holds samples and test
-    np.testing.assert_array_equal(np.sort(np.concatenate(evaluator._owned_pairs)), np.arange(5))  # each pair once
 
 
 @pytest.mark.parametrize("candidate_bytes", [None, 1])
 def test_reduce_mode_owns_every_pair_once(monkeypatch, candidate_bytes):
     """In reduce mode a pair's noise is summed where the first episode of its +eps ran: over the
-    chunks of a generation, every pair exactly once, so the sum is the sum over all pairs."""
+    chunks of a generation, every pair exactly once, so the sum is the sum over all pairs, whatever
+    the ranks' shares."""
     if candidate_bytes is not None:
-        monkeypatch.setattr(evaluator_module, "CANDIDATE_BYTES", candidate_bytes)
+        monkeypatch.setattr(plan_module, "CANDIDATE_BYTES", candidate_bytes)
     task = Task(parse_config(CONFIG.format(same=1), "r.ini"))
-    evaluator = Evaluator(task, 3, SerialCommunicator(), "reduce")
-    es = OpenAIES(task.initial_params(3), pairs=5, noise_std=0.02, stepsize=0.01, seed=3)
-    evaluator.samples_and_centroid(es)
-    assert len(evaluator._owned_pairs) == evaluator.sample_chunks.count(0)  # one entry per chunk
-    np.testing.assert_array_equal(np.concatenate(evaluator._owned_pairs), np.arange(5))
+    evaluator = Evaluator(task, 3, SerialCommunicator())
+    es = OpenAIES(task.initial_params(3), pairs=5, noise_std=0.02, stepsize=0.01, seed=3, noise_mode="reduce")
+    samples, _ = evaluator.evaluate(es.keyed_candidates())
+    np.testing.assert_array_equal(samples.pairs_here, np.arange(5))
+    chunks = evaluator.chunks("samples", 5)
+    firsts = [plan_module.pairs_first_in(lo, hi, 5, 4) for lo, hi in zip(chunks.edges[0][:-1], chunks.edges[0][1:])]
+    np.testing.assert_array_equal(np.concatenate(firsts), np.arange(5))  # chunk by chunk, each pair once
     w_b = np.linspace(-0.5, 0.5, 5)
-    total, _ = evaluator.noise_sum(es, w_b)
+    total = es._noise_sum(1, w_b, RankShare(samples.pairs_here, lambda local: local))
+    other = es.noise.quantized_sum(1, np.array([0, 2, 4]), w_b[[0, 2, 4]])  # another rank's pairs
+    halves = es._noise_sum(1, w_b, RankShare(np.array([3, 1]), lambda local: local + other))
     exact = es.noise.weighted_sum(1, np.arange(5), w_b)
+    assert halves.tobytes() == total.tobytes()  # the same integers, whatever the shares
     np.testing.assert_allclose(total, exact, rtol=0, atol=5 * 2.0**-40)  # the quantum of the integer sum
-    assert Evaluator(task, 3, SerialCommunicator(), "shared").noise_sum(es, w_b)[0] is None
-
-
-def test_episode_starts_drawn_ahead_are_the_keyed_ones():
-    """The generations' episode starts, drawn many generations at a time: for any generation asked,
-    in any order, across the blocks' edges, the keyed draw of that generation alone."""
-    task = Task(parse_config(CONFIG.format(same=1), "r.ini"))
-    evaluator = Evaluator(task, 3, SerialCommunicator(), "reduce")
-    for g in (1, 2, evaluator_module.CONDITIONS_AHEAD, evaluator_module.CONDITIONS_AHEAD + 1, 500, 3, 501):
-        alone = task.episode_conditions(3, keys.EPISODES, g, episodes=4)
-        assert evaluator._centroid_conditions(g).tobytes() == alone.tobytes()
 
 
 def test_own_message_is_the_report_of_the_chunks_items_in_the_order_taken():

@@ -10,7 +10,7 @@ The estimate counts what grows with the config, on each rank (every rank holds t
   the chunk tables, the phase's returns, steps and messages; measured with ``evoseed train`` of
   configs/ErDpole.ini at sampleSize 2,000 / 100,000 / 400,000 (peak RSS 195 / 522 / 1,113 MB, 20
   items a pair: about 100 bytes an item);
-- the candidate buffer, at most :data:`evoseed.evaluation.evaluator.CANDIDATE_BYTES`;
+- the candidate buffer, at most :data:`evoseed.evaluation.plan.CANDIDATE_BYTES`;
 - the strategy's vectors (``VECTORS`` of the parameter count) and, for CMA-ES and xNES, their
   ``MATRICES`` parameter-by-parameter matrices, with a population strategy's lambda candidates;
 - ``BASE_BYTES`` for Python, numpy and the compiled kernels.
@@ -28,18 +28,18 @@ from evoseed.errors import ConfigError
 BASE_BYTES = 200 * 2**20
 ITEM_BYTES = 100
 VECTORS = 12
-MATRICES = {"CMAES": 4, "xNES": 4}
 
 
 def run_bytes(config, nparams: int) -> int:
     """Bytes one rank of a run of ``config`` (a network of ``nparams`` parameters) needs at most."""
-    from evoseed.evaluation.evaluator import CANDIDATE_BYTES
+    from evoseed.es.registry import candidates_per_generation, state_floats
+    from evoseed.evaluation.plan import CANDIDATE_BYTES
 
     a, p = config.adapt, config.policy
-    candidates = 2 * a.pairs if a.algo == "Salimans" else a.pairs
+    candidates = candidates_per_generation(a)
     items = (candidates + 1) * p.ntrials + p.nttrials
     buffer = min(CANDIDATE_BYTES, 8 * nparams * (candidates + 3))
-    strategy = 8 * nparams * (VECTORS + MATRICES.get(a.algo, 0) * nparams + (0 if a.algo == "Salimans" else candidates))
+    strategy = 8 * (VECTORS * nparams + state_floats(a, nparams))
     return BASE_BYTES + ITEM_BYTES * items + buffer + strategy
 
 
@@ -85,11 +85,13 @@ def check_memory(config, nparams: int, size: int = 1) -> None:
     need = run_bytes(config, nparams)
     if ranks * need <= available:
         return
+    from evoseed.es.registry import STATE_MATRICES, candidates_per_generation
+
     a = config.adapt
-    matrices = MATRICES.get(a.algo)
+    matrices = STATE_MATRICES.get(a.algo)
     cause = (f"[ADAPT] algo = {a.algo} keeps {matrices} matrices of {nparams} x {nparams} parameters"
              if matrices and 8 * matrices * nparams ** 2 > need / 2 else
-             f"[ADAPT] sampleSize = {a.pairs}: {(2 * a.pairs if a.algo == 'Salimans' else a.pairs) + 1} "
+             f"[ADAPT] sampleSize = {a.pairs}: {candidates_per_generation(a) + 1} "
              f"genotypes x {config.policy.ntrials} episodes a generation")
     each = f" on each of {ranks} ranks" if ranks > 1 else ""
     raise ConfigError(f"{config.path}: the run needs about {_size(need)} of memory{each} ({cause}); this machine "

@@ -41,7 +41,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .population import PopulationState, PopulationStrategy
+from .population import PopulationStrategy
+from .strategy import StrategyState
 from .xnes import log_weights
 
 __all__ = ["CMAES", "CMAESState", "CMAParameters"]
@@ -94,7 +95,7 @@ def needs_restart(sigma: float, C: np.ndarray) -> bool:
 
 
 @dataclass
-class CMAESState(PopulationState):
+class CMAESState(StrategyState):
     """CMA-ES's state: mean (``centroid``), ``sigma``, ``cov`` (C), its ``eigvecs`` (B) and ``stds`` (D),
     the paths ``path_c`` and ``path_s``."""
 

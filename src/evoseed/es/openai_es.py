@@ -23,11 +23,13 @@ evorobotpy's generation, and how its steps map onto this interface::
     X = es.candidates(my_pairs)          # each rank, its share (or X = es.ask() serially)
     fitness = exchange(evaluate(X))      # (2B,), candidate order
     centroid_fit = evaluate(es.state.centroid)
-    x_gen = es.generalisation_candidate(fitness, centroid_fit)
+    info = es.tell(fitness, centroid_fitness=centroid_fit)   # best over samples, then centroid
+    x_gen = info["test_candidate"]       # chosen before the update
     gen_fit = evaluate_generalisation(x_gen)
     es.state.steps += steps_taken        # the caller counts environment steps
-    info = es.tell(fitness, centroid_fitness=centroid_fit)   # best over samples, then centroid
     es.update_best_generalisation(gen_fit, x_gen)
+
+(:mod:`evoseed.generation` runs exactly this, over the ranks.)
 
 Passing ``centroid_fitness`` to :meth:`OpenAIES.tell` (rather than calling :meth:`update_best`
 before it) keeps evorobotpy's order of the best-so-far updates: samples first, then the centroid,
@@ -36,94 +38,50 @@ which decides ties (a centroid equal to the best sample does not replace it).
 
 from __future__ import annotations
 
-import hashlib
 import math
 import numbers
 from collections.abc import Iterable
-from dataclasses import dataclass, replace
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from evoseed.reductions import mean_of
 
+from . import philox
 from .adam import es_step_compiled
-from .best_so_far import BestSoFar, checked_pair_ids
+from .best_so_far import checked_pair_ids
 from .noise import PerturbationSource
 from .shaping import ranked_pair_weights, same_values
+from .strategy import INITIAL_BEST, RankShare, Strategy, StrategyState
 
-__all__ = ["ESState", "OpenAIES", "INITIAL_BEST", "WEIGHT_DECAY"]
+__all__ = ["ESState", "OpenAIES", "INITIAL_BEST", "NOISE_MODES", "WEIGHT_DECAY"]
 
-#: evorobotpy's initial ``bestfit`` / ``bestgfit``.
-INITIAL_BEST = -999999999.0
+#: how the update's sum of weighted perturbations is formed (docs/parallel.md): every rank regenerates
+#: every pair (``shared``, the classic shared-seed strategy), or each rank sums the pairs it evaluated
+#: first, exactly as int64, and one sum over the ranks adds them (``reduce``: the update divides)
+NOISE_MODES = ("shared", "reduce")
 #: evorobotpy's weight-decay coefficient (``wdecay = 1``): d = -g + 0.005 * c.
 WEIGHT_DECAY = 0.005
 
 
 @dataclass
-class ESState:
-    """Everything that changes from one generation to the next.
+class ESState(StrategyState):
+    """Everything of OpenAI-ES that changes from one generation to the next: the centroid, Adam's
+    moments ``m`` and ``v``, and what every state has (:class:`evoseed.es.strategy.StrategyState`).
 
     ``generation`` counts completed generations (0 before the first); the generation about to
-    run, and the Adam step it takes, is ``generation + 1``. ``steps`` counts environment steps
-    (the caller adds to it). The best-so-far fields follow evorobotpy's ``bestfit``/``bestsol``
-    and ``bestgfit``/``bestgsol`` (generalisation).
-    """
+    run, and the Adam step it takes, is ``generation + 1``."""
 
-    centroid: np.ndarray
-    m: np.ndarray
-    v: np.ndarray
-    generation: int = 0
-    steps: int = 0
-    best_fitness: float = INITIAL_BEST
-    best_params: np.ndarray | None = None
-    best_gen_fitness: float = INITIAL_BEST
-    best_gen_params: np.ndarray | None = None
+    m: np.ndarray | None = None
+    v: np.ndarray | None = None
+    STRATEGY_ARRAYS: ClassVar[tuple[str, ...]] = ("m", "v")
 
     @classmethod
     def initial(cls, x0: ArrayLike) -> ESState:
         centroid = np.array(x0, dtype=np.float64)  # a copy
         return cls(centroid=centroid, m=np.zeros_like(centroid), v=np.zeros_like(centroid))
-
-    def copy(self) -> ESState:
-        """A deep copy: no array is shared with ``self``."""
-
-        def cp(a: np.ndarray | None) -> np.ndarray | None:
-            return None if a is None else a.copy()
-
-        return replace(self, centroid=self.centroid.copy(), m=self.m.copy(), v=self.v.copy(),
-                       best_params=cp(self.best_params), best_gen_params=cp(self.best_gen_params))
-
-    #: the arrays and the scalars a checkpoint holds (:meth:`to_arrays`, :meth:`from_arrays`)
-    ARRAYS = ("centroid", "m", "v", "best_params", "best_gen_params")
-    SCALARS = {"generation": int, "steps": int, "best_fitness": float, "best_gen_fitness": float}
-
-    def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
-        """(scalars, arrays) that :meth:`from_arrays` turns back into an equal state (a best not
-        found yet is left out)."""
-        scalars = {name: kind(getattr(self, name)) for name, kind in self.SCALARS.items()}
-        arrays = {name: getattr(self, name) for name in self.ARRAYS if getattr(self, name) is not None}
-        return scalars, arrays
-
-    @classmethod
-    def from_arrays(cls, scalars: dict, arrays: dict[str, np.ndarray]) -> ESState:
-        """The state :meth:`to_arrays` described (copies of the arrays)."""
-        values = {name: kind(scalars[name]) for name, kind in cls.SCALARS.items()}
-        values.update({name: np.array(arrays[name], dtype=np.float64) if name in arrays else None
-                       for name in cls.ARRAYS})
-        return cls(**values)
-
-    def fingerprint(self) -> str:
-        """A cheap checksum of what every rank must agree on (centroid, m, v, generation).
-
-        Bit-exact: ranks whose states differ in any bit get different fingerprints.
-        """
-        h = hashlib.blake2b(digest_size=16)
-        h.update(np.int64(self.generation).tobytes())
-        for a in (self.centroid, self.m, self.v):
-            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
-        return h.hexdigest()
 
 
 def _positive_int(name: str, value: object) -> int:
@@ -139,7 +97,7 @@ def _positive_float(name: str, value: object) -> float:
     return value
 
 
-class OpenAIES(BestSoFar):
+class OpenAIES(Strategy):
     """OpenAI-ES (Salimans et al. 2017, arXiv:1703.03864) as evorobotpy runs it; ask/tell.
 
     Parameters
@@ -150,6 +108,7 @@ class OpenAIES(BestSoFar):
     stepsize : Adam step size (``stepsize``).
     wdecay : add 0.005 * c to the descent direction (``wdecay = 1``).
     seed : the run seed; the perturbations are a pure function of (seed, generation, pair).
+    noise_mode : ``shared`` or ``reduce`` (:data:`NOISE_MODES`); the same run either way.
 
     Example, as a plain optimiser (fitness is maximised):
 
@@ -165,7 +124,7 @@ class OpenAIES(BestSoFar):
     """
 
     def __init__(self, x0: ArrayLike, pairs: int, noise_std: float = 0.02, stepsize: float = 0.01,
-                 wdecay: bool = False, seed: int = 1):
+                 wdecay: bool = False, seed: int = 1, noise_mode: str = "shared"):
         centroid = np.array(x0, dtype=np.float64)
         if centroid.ndim != 1 or centroid.shape[0] == 0:
             raise ValueError(f"x0 must be a non-empty 1-D vector, got shape {centroid.shape}")
@@ -177,6 +136,9 @@ class OpenAIES(BestSoFar):
         self.noise_std = _positive_float("noise_std", noise_std)
         self.stepsize = _positive_float("stepsize", stepsize)
         self.wdecay = bool(wdecay)
+        if noise_mode not in NOISE_MODES:
+            raise ValueError(f"noise_mode must be one of {', '.join(NOISE_MODES)}, got {noise_mode!r}")
+        self.noise_mode = noise_mode
         self.seed = int(seed)
         self.nparams = centroid.shape[0]
         self.state = ESState.initial(centroid)
@@ -242,51 +204,50 @@ class OpenAIES(BestSoFar):
             self._ranking = (fitness_p.copy(), ranking)
         return ranking
 
-    def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float) -> np.ndarray:
-        """What evorobotpy tests for generalisation this generation (call it before :meth:`tell`).
+    def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float | None) -> np.ndarray:
+        """What evorobotpy tests for generalisation this generation (as :meth:`tell` chooses it).
 
         The centroid if ``centroid_fitness`` is strictly greater than the best sample fitness,
         else the best sample: the top of the stable ascending sort, i.e. of tied best samples
         the one with the *highest* index (evorobotpy's ``index[2B - 1]``). Returns a copy.
         """
         fitness_p = self._check_fitness(fitness)
-        top = int(self._ranked(fitness_p)[2])  # the top of the stable sort, NaN ranked worst
-        best = fitness_p[top] if math.isfinite(fitness_p[top]) else -math.inf  # math: no numpy call, cold after the kernel
-        if centroid_fitness > best:
+        return self._test_candidate(fitness_p, int(self._ranked(fitness_p)[2]), centroid_fitness)
+
+    def _test_candidate(self, fitness_p: np.ndarray, top: int, centroid_fitness: float | None) -> np.ndarray:
+        best = fitness_p[top] if math.isfinite(fitness_p[top]) else -math.inf  # NaN ranked worst
+        if centroid_fitness is not None and centroid_fitness > best:
             return self.state.centroid.copy()
         return self.candidate(top)
 
     def pair_weights(self, fitness: ArrayLike) -> np.ndarray:
-        """w_b = u(+eps_b) - u(-eps_b) of the centred ranks u of ``fitness`` (NaN ranks worst): (B,).
-
-        What :meth:`tell` weighs the perturbations by; a caller that forms sum_b w_b eps_b itself
-        (the ``reduce`` noise mode) passes it to :meth:`tell` as ``noise_sum``.
-        """
+        """w_b = u(+eps_b) - u(-eps_b) of the centred ranks u of ``fitness`` (NaN ranks worst): (B,),
+        what :meth:`tell` weighs the perturbations by."""
         return self._ranked(self._check_fitness(fitness))[0]
 
     def tell(self, fitness: ArrayLike, centroid_fitness: float | None = None,
-             noise_sum: np.ndarray | None = None) -> dict[str, Any]:
-        """Finish the generation: best-so-far, ranks, gradient, Adam step; returns information.
+             share: RankShare | None = None) -> dict[str, Any]:
+        """Finish the generation: what to test, best-so-far, ranks, gradient, Adam step; returns information.
 
         ``fitness`` has shape (2B,) in candidate order and is maximised. NaN counts as the worst
         value (it becomes -inf before ranking; it never becomes the best). If
         ``centroid_fitness`` is given, the centroid that produced these candidates enters the
         best-so-far after the samples, as in evorobotpy.
 
-        Returned keys: ``generation`` (the one just completed), ``weights`` (w_b, (B,)),
-        ``utilities`` (u, (2B,)), ``nan_count``, ``best_index`` (candidate at the top of the
-        ranking), ``best_sample_fitness``, ``mean_fitness`` (over non-NaN values).
+        Returned keys: ``test_candidate`` (:meth:`generalisation_candidate`, before the update),
+        ``generation`` (the one just completed), ``weights`` (w_b, (B,)), ``utilities`` (u, (2B,)),
+        ``nan_count``, ``best_index`` (candidate at the top of the ranking), ``best_sample_fitness``,
+        ``mean_fitness`` (over non-NaN values).
 
-        ``noise_sum`` may supply sum_b w_b eps_b, with w_b from :meth:`pair_weights` (the ``reduce``
-        noise mode: each rank sums its own pairs, one exact Allreduce combines them); by default
-        every pair is regenerated here.
+        In the ``reduce`` noise mode the sum of weighted perturbations is formed over ``share`` (the pairs
+        this rank evaluated first, and a sum over the ranks; alone: every pair here).
         """
         fitness_p = self._check_fitness(fitness)
         # the centred ranks' pair weights, NaN ranked worst; the top of the ranking; the first best sample
         w_b, u_p, top, first_best, nan_count = self._ranked(fitness_p)
+        test_candidate = self._test_candidate(fitness_p, int(top), centroid_fitness)
         state = self.state
         generation = state.generation + 1
-        n, B = self.nparams, self.pairs
         c_n = state.centroid
 
         # Best so far over the samples in candidate order, strictly greater replaces: the result
@@ -297,19 +258,16 @@ class OpenAIES(BestSoFar):
         if centroid_fitness is not None:
             self.update_best(centroid_fitness, c_n)
 
-        # Regenerate eps_b pair by pair, g += w_b * eps_b element-wise in pair order (compiled,
-        # O(n) memory): the same sum whatever BLAS, threads or ranks do.
-        if noise_sum is None:
-            noise_sum = self.noise.weighted_sum(generation, np.arange(B), w_b)
-        assert noise_sum.shape == (n,), noise_sum.shape
+        noise_sum = self._noise_sum(generation, w_b, share)
         # g = noise_sum / 2B, d = -g (+ 0.005 c), Adam, c + delta in one compiled pass; the centroid is a new
         # array: earlier copies of it stay valid
-        state.centroid, state.m, state.v = es_step_compiled(c_n, state.m, state.v, generation, noise_sum, 2 * B,
+        state.centroid, state.m, state.v = es_step_compiled(c_n, state.m, state.v, generation, noise_sum, 2 * self.pairs,
                                                             WEIGHT_DECAY if self.wdecay else 0.0, self.stepsize)
         state.generation = generation
 
         finite_p = fitness_p if nan_count == 0 else fitness_p[np.isfinite(fitness_p)]
         return {
+            "test_candidate": test_candidate,
             "generation": generation,
             "weights": w_b,
             "utilities": u_p,
@@ -318,3 +276,14 @@ class OpenAIES(BestSoFar):
             "best_sample_fitness": float(fitness_p[top]),
             "mean_fitness": mean_of(finite_p, 0, finite_p.size) if finite_p.size else float("nan"),  # .mean(), compiled
         }
+
+    def _noise_sum(self, generation: int, w_b: np.ndarray, share: RankShare | None) -> np.ndarray:
+        """sum_b w_b eps_b, in the order of the pairs (``shared``: every pair regenerated here, element-wise
+        in pair order, O(n) memory, the same sum whatever BLAS, threads or ranks do) or exactly (``reduce``:
+        int64 sums of this rank's pairs, added over the ranks, then scaled back)."""
+        if self.noise_mode == "shared":
+            return self.noise.weighted_sum(generation, np.arange(self.pairs), w_b)
+        share = share or RankShare.alone(self.pairs)
+        here = share.pairs_here
+        total = share.sum_over_ranks(self.noise.quantized_sum(generation, here, w_b[here]))
+        return total.astype(np.float64) / float(2**philox.QUANTUM_BITS)

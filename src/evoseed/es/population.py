@@ -20,21 +20,19 @@ on a shared machine one thread is also the fastest (threads of several ranks wou
 
 from __future__ import annotations
 
-import hashlib
 import numbers
 from collections.abc import Iterable
-from dataclasses import dataclass, fields, replace
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 from threadpoolctl import ThreadpoolController
 
-from .best_so_far import BestSoFar, checked_pair_ids
+from .best_so_far import checked_pair_ids
 from .noise import PerturbationSource
-from .openai_es import INITIAL_BEST
+from .strategy import RankShare, Strategy, StrategyState
 
-__all__ = ["PopulationState", "PopulationStrategy", "descending_order", "nan_to_worst", "one_blas_thread"]
+__all__ = ["PopulationStrategy", "descending_order", "nan_to_worst", "one_blas_thread"]
 
 _BLAS: ThreadpoolController | None = None
 
@@ -64,76 +62,6 @@ def descending_order(fitness_p: np.ndarray) -> np.ndarray:
     return np.argsort(-np.asarray(fitness_p, dtype=np.float64), kind="stable")
 
 
-@dataclass
-class PopulationState:
-    """The part of a strategy's state that every strategy has; subclasses add their own arrays.
-
-    ``centroid`` is what the evaluator evaluates as "the centroid" each generation and what
-    ``centroidS<seed>.npy`` holds (the search distribution's mean; for SSS the best individual of
-    the last generation). ``generation`` counts completed generations; ``steps`` environment steps
-    (the caller adds to it). The best-so-far fields are evorobotpy's ``bestfit``/``bestsol`` and
-    ``bestgfit``/``bestgsol``.
-    """
-
-    centroid: np.ndarray
-    generation: int = 0
-    steps: int = 0
-    best_fitness: float = INITIAL_BEST
-    best_gen_fitness: float = INITIAL_BEST
-    best_params: np.ndarray | None = None
-    best_gen_params: np.ndarray | None = None
-
-    #: arrays and scalars of the strategy itself (subclasses extend them); all go into checkpoints
-    STRATEGY_ARRAYS: ClassVar[tuple[str, ...]] = ()
-    STRATEGY_SCALARS: ClassVar[dict[str, type]] = {}
-    BEST_ARRAYS: ClassVar[tuple[str, ...]] = ("best_params", "best_gen_params")
-    SCALARS: ClassVar[dict[str, type]] = {"generation": int, "steps": int, "best_fitness": float,
-                                          "best_gen_fitness": float}
-
-    @classmethod
-    def required_arrays(cls) -> tuple[str, ...]:
-        """The arrays a checkpoint of this state must hold."""
-        return ("centroid", *cls.STRATEGY_ARRAYS)
-
-    def copy(self) -> PopulationState:
-        """A deep copy: no array is shared with ``self``."""
-        arrays = {f.name: getattr(self, f.name).copy() for f in fields(self)
-                  if isinstance(getattr(self, f.name), np.ndarray)}
-        return replace(self, **arrays)
-
-    def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
-        """(scalars, arrays) that :meth:`from_arrays` turns back into an equal state."""
-        kinds = {**self.SCALARS, **self.STRATEGY_SCALARS}
-        scalars = {name: kind(getattr(self, name)) for name, kind in kinds.items()}
-        scalars["checkpoint_arrays"] = list(self.required_arrays())
-        arrays = {name: getattr(self, name) for name in (*self.required_arrays(), *self.BEST_ARRAYS)
-                  if getattr(self, name) is not None}
-        return scalars, arrays
-
-    @classmethod
-    def from_arrays(cls, scalars: dict, arrays: dict[str, np.ndarray]) -> PopulationState:
-        """The state :meth:`to_arrays` described (copies of the arrays)."""
-        kinds = {**cls.SCALARS, **cls.STRATEGY_SCALARS}
-        missing = [k for k in kinds if k not in scalars] + [k for k in cls.required_arrays() if k not in arrays]
-        if missing:
-            raise ValueError(f"a {cls.__name__} needs {', '.join(missing)}")
-        values: dict[str, Any] = {name: kind(scalars[name]) for name, kind in kinds.items()}
-        values.update({name: np.array(arrays[name], dtype=np.float64) for name in cls.required_arrays()})
-        values.update({name: np.array(arrays[name], dtype=np.float64) if name in arrays else None
-                       for name in cls.BEST_ARRAYS})
-        return cls(**values)
-
-    def fingerprint(self) -> str:
-        """A bit-exact checksum of what every rank must agree on (generation and the strategy's arrays)."""
-        h = hashlib.blake2b(digest_size=16)
-        h.update(np.int64(self.generation).tobytes())
-        for name, kind in self.STRATEGY_SCALARS.items():
-            h.update(np.asarray(getattr(self, name), dtype=np.float64).tobytes())
-        for name in self.required_arrays():
-            h.update(np.ascontiguousarray(getattr(self, name), dtype=np.float64).tobytes())
-        return h.hexdigest()
-
-
 def check_population(name: str, popsize: object) -> int:
     """lambda as an even int >= 2 (the evaluator shares candidates out in pairs)."""
     if isinstance(popsize, bool) or not isinstance(popsize, numbers.Integral) or popsize < 2 or popsize % 2:
@@ -141,17 +69,17 @@ def check_population(name: str, popsize: object) -> int:
     return int(popsize)
 
 
-class PopulationStrategy(BestSoFar):
+class PopulationStrategy(Strategy):
     """The ask/tell frame of a strategy of ``popsize`` candidates; subclasses define one generation.
 
-    A subclass sets ``self.state`` (a :class:`PopulationState`) and implements
+    A subclass sets ``self.state`` (a :class:`evoseed.es.strategy.StrategyState`) and implements
     :meth:`candidate` (candidate k of the generation about to run, from the state and the keyed
     normals ``self.noise.pair(g, k)``) and :meth:`_update` (the strategy's update from the
     candidates' fitness). The rest (ask, the evaluator's pairs, tell's bookkeeping, bests) is here.
     """
 
     name: ClassVar[str] = ""
-    state: PopulationState
+    state: StrategyState
 
     def __init__(self, x0: ArrayLike, popsize: int, seed: int):
         centroid = np.array(x0, dtype=np.float64)
@@ -214,44 +142,44 @@ class PopulationStrategy(BestSoFar):
             raise ValueError(f"fitness must have shape ({self.popsize},), got shape {fitness_p.shape}")
         return fitness_p
 
-    def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float) -> np.ndarray:
-        """What is tested for generalisation this generation (before :meth:`tell`): the centroid if
-        ``centroid_fitness`` beats the best sample (EfficacyModernES: ``centroidfit > fitness[0]``),
-        else the best sample (the first of the descending sort). Returns a copy."""
+    def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float | None) -> np.ndarray:
+        """What is tested for generalisation this generation (as :meth:`tell` chooses it, before the
+        update): the centroid if ``centroid_fitness`` beats the best sample (EfficacyModernES:
+        ``centroidfit > fitness[0]``), else the best sample (the first of the descending sort). A copy."""
         ranked_p, _ = nan_to_worst(self._check_fitness(fitness))
         top = int(descending_order(ranked_p)[0])
-        if centroid_fitness > ranked_p[top]:
-            return self.state.centroid.copy()
-        return self.candidates([top // 2])[top % 2]  # built as the evaluator built it (one BLAS thread)
+        return self._test_candidate(ranked_p, top, centroid_fitness, lambda: self.candidates([top // 2])[top % 2])
 
-    def pair_weights(self, fitness: ArrayLike) -> None:
-        """No weighted noise sum (the ``reduce`` noise mode is OpenAI-ES's only)."""
-        return None
+    def _test_candidate(self, ranked_p: np.ndarray, top: int, centroid_fitness: float | None, best_sample):
+        if centroid_fitness is not None and centroid_fitness > ranked_p[top]:
+            return self.state.centroid.copy()
+        return best_sample()  # built as the evaluator built it (one BLAS thread)
 
     def tell(self, fitness: ArrayLike, centroid_fitness: float | None = None,
-             noise_sum: np.ndarray | None = None) -> dict[str, Any]:
-        """Finish the generation: best-so-far (samples in candidate order, then the centroid), the
-        strategy's update, the generation count. Returns ``generation``, ``nan_count``,
-        ``best_index``, ``best_sample_fitness``, ``mean_fitness`` (over finite values), ``order``."""
-        if noise_sum is not None:
-            raise ValueError(f"{self.name} takes no noise_sum (the reduce noise mode is OpenAI-ES's)")
+             share: RankShare | None = None) -> dict[str, Any]:
+        """Finish the generation: what to test for generalisation, best-so-far (samples in candidate
+        order, then the centroid), the strategy's update, the generation count. Returns
+        ``test_candidate``, ``generation``, ``nan_count``, ``best_index``, ``best_sample_fitness``,
+        ``mean_fitness`` (over finite values), ``order``. ``share`` is not used: every rank rebuilds
+        every candidate."""
         fitness_p = self._check_fitness(fitness)
         ranked_p, nan_count = nan_to_worst(fitness_p)
         state = self.state
         X = self.ask()  # every candidate, rebuilt here from the state and the keyed normals
+        order = descending_order(ranked_p)
+        test_candidate = self._test_candidate(ranked_p, int(order[0]), centroid_fitness, lambda: X[order[0]].copy())
         first_best = int(np.argmax(ranked_p))  # evorobotpy's updateBest in candidate order
         if ranked_p[first_best] > state.best_fitness:
             state.best_fitness = float(ranked_p[first_best])
             state.best_params = X[first_best].copy()
         if centroid_fitness is not None:
             self.update_best(centroid_fitness, state.centroid)
-        order = descending_order(ranked_p)
         with one_blas_thread():
             self._update(X, ranked_p, order)
         state.generation += 1
         finite_p = fitness_p[np.isfinite(fitness_p)]
-        return {"generation": state.generation, "nan_count": nan_count, "best_index": int(order[0]),
-                "best_sample_fitness": float(fitness_p[order[0]]), "order": order,
+        return {"test_candidate": test_candidate, "generation": state.generation, "nan_count": nan_count,
+                "best_index": int(order[0]), "best_sample_fitness": float(fitness_p[order[0]]), "order": order,
                 "mean_fitness": float(finite_p.mean()) if finite_p.size else float("nan")}
 
     def _update(self, X: np.ndarray, ranked_p: np.ndarray, order: np.ndarray) -> None:

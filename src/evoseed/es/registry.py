@@ -24,17 +24,43 @@ from .snes import SNES
 from .sss import SSS
 from .xnes import XNES
 
-__all__ = ["make_strategy", "POPULATION_STRATEGIES"]
+__all__ = ["make_strategy", "describe", "candidates_per_generation", "state_floats", "POPULATION_STRATEGIES",
+           "STATE_MATRICES"]
 
 #: the strategies of a population of ``sampleSize`` candidates, by ``algo``
 POPULATION_STRATEGIES = {"SSS": SSS, "CMAES": CMAES, "xNES": XNES, "sNES": SNES}
+#: the n x n matrices a strategy's state and update keep, by ``algo`` (none: 0)
+STATE_MATRICES = {"CMAES": 4, "xNES": 4}
 
 
-def make_strategy(adapt, x0: ArrayLike, seed: int):
-    """The ask/tell object of ``adapt.algo`` (an :class:`evoseed.config.AdaptConfig`) from ``x0``."""
+def make_strategy(adapt, x0: ArrayLike, seed: int, saved_noise_mode: str | None = None):
+    """The strategy ``adapt.algo`` names (an :class:`evoseed.config.AdaptConfig`), from ``x0``. OpenAI-ES's
+    ``noise_mode = auto`` is ``reduce``, or for a resumed run the mode its checkpoint saved (a run keeps
+    the mode it started with); the other strategies rebuild what they need on every rank."""
     if adapt.algo == "Salimans":
+        noise_mode = (saved_noise_mode or "reduce") if adapt.noise_mode == "auto" else adapt.noise_mode
         return OpenAIES(x0, pairs=adapt.pairs, noise_std=adapt.noise_std, stepsize=adapt.stepsize,
-                        wdecay=bool(adapt.wdecay), seed=seed)
+                        wdecay=bool(adapt.wdecay), seed=seed, noise_mode=noise_mode)
     if adapt.algo == "SSS":
         return SSS(x0, popsize=adapt.pairs, seed=seed, noise_std=adapt.noise_std)
     return POPULATION_STRATEGIES[adapt.algo](x0, popsize=adapt.pairs, seed=seed)
+
+
+def describe(adapt) -> str:
+    """The strategy and its population in a few words, for a run's first line."""
+    if adapt.algo == "Salimans":
+        return f"{adapt.pairs} pairs"
+    return f"{adapt.algo}, population {adapt.pairs}"
+
+
+def candidates_per_generation(adapt) -> int:
+    """The genotypes a generation evaluates besides the centroid: OpenAI-ES's sampleSize pairs, or the
+    population strategies' sampleSize candidates."""
+    return 2 * adapt.pairs if adapt.algo == "Salimans" else adapt.pairs
+
+
+def state_floats(adapt, nparams: int) -> int:
+    """The floats a strategy keeps beyond a dozen vectors of ``nparams``: its matrices, and a population
+    strategy's candidates (rebuilt whole in its update)."""
+    population = 0 if adapt.algo == "Salimans" else adapt.pairs
+    return (STATE_MATRICES.get(adapt.algo, 0) * nparams + population) * nparams

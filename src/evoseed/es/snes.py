@@ -27,7 +27,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .population import PopulationState, PopulationStrategy
+from .population import PopulationStrategy
+from .strategy import StrategyState
 
 __all__ = ["SNES", "SNESState", "snes_utilities", "snes_sigma_rate"]
 
@@ -47,7 +48,7 @@ def snes_sigma_rate(nparams: int) -> float:
 
 
 @dataclass
-class SNESState(PopulationState):
+class SNESState(StrategyState):
     """sNES's state: the mean (``centroid``) and the per-parameter standard deviations ``sigma``."""
 
     sigma: np.ndarray | None = None

@@ -25,13 +25,14 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .population import PopulationState, PopulationStrategy
+from .population import PopulationStrategy
+from .strategy import StrategyState
 
 __all__ = ["SSS", "SSSState"]
 
 
 @dataclass
-class SSSState(PopulationState):
+class SSSState(StrategyState):
     """SSS's state: the ``population`` (lambda, n); ``centroid`` is the best of the last generation."""
 
     population: np.ndarray | None = None

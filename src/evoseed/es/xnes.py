@@ -29,7 +29,8 @@ from typing import ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .population import PopulationState, PopulationStrategy
+from .population import PopulationStrategy
+from .strategy import StrategyState
 
 __all__ = ["XNES", "XNESState", "log_weights", "xnes_cov_rate", "symmetric_expm", "XNES_RESET_SIZE"]
 
@@ -58,7 +59,7 @@ def symmetric_expm(L: np.ndarray) -> np.ndarray:
 
 
 @dataclass
-class XNESState(PopulationState):
+class XNESState(StrategyState):
     """xNES's state: the mean (``centroid``), the symmetric log-factor ``log_a`` and ``a`` = expm(log_a)."""
 
     log_a: np.ndarray | None = None

@@ -1,7 +1,7 @@
-"""A generation's evaluations over the ranks: the schedule of chunks, the one message a rank sends,
-the phase runner, and the evaluator the training loop calls."""
+"""A generation's evaluations over the ranks: the episode plan, the schedule of chunks, the one message
+a rank sends, the phase runner, and the evaluator the generation step calls."""
 
-from evoseed.evaluation.evaluator import Evaluator, SampleResults, TestResults, resolve_noise_mode
+from evoseed.evaluation.evaluator import Evaluator, SampleResults, TestResults
 from evoseed.evaluation.phase import PhaseTimes
 
-__all__ = ["Evaluator", "PhaseTimes", "SampleResults", "TestResults", "resolve_noise_mode"]
+__all__ = ["Evaluator", "PhaseTimes", "SampleResults", "TestResults"]

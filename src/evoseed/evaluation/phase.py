@@ -50,6 +50,7 @@ class PhaseResult:
     stats: np.ndarray  # (collecting items, width) observation statistics, in item order
     later_steps: int = 0  # steps of the items from ``split`` on (all ranks)
     means: np.ndarray | None = None  # the mean return of each run of items of ``PhaseChunks.means_of``
+    done: list[int] | None = None  # the chunks this rank ran, in the order run
 
 
 #: ``feed_chunk(lo, hi)`` hands items [lo, hi) to the phase's stream (building their candidates first) and
@@ -98,4 +99,4 @@ def run_phase(comm, chunks: PhaseChunks, taker: ChunkTaker, feed_chunk: FeedChun
                                                          means)
     wait = slowest - (t1 - t0)
     times = PhaseTimes(noise=building, evaluate=t1 - t0 - aside - building, wait=wait, comm=max(t2 - t1 - wait, 0.0))
-    return PhaseResult(placed, steps, per_rank[:, 2], stopped, times, placed_stats, later_steps, means)
+    return PhaseResult(placed, steps, per_rank[:, 2], stopped, times, placed_stats, later_steps, means, done)
