@@ -202,6 +202,7 @@ def test_pairs_built_is_the_evaluators_rule(tmp_path):
     from evoseed.evaluation import Evaluator
     from evoseed.evaluation.schedule import ChunkTaker
     from evoseed.parallel.base import LocalCounter
+    from evoseed.generation import GenerationStep
     from evoseed.scale.costs import NodeStandIn
     from evoseed.task import Task
 
@@ -219,10 +220,9 @@ def test_pairs_built_is_the_evaluators_rule(tmp_path):
         return lambda ids, out: (built.append(len(ids)), build(ids, out))[1]
 
     es.candidate_builder = recording_builder
-    evaluator = Evaluator(task, 1, NodeStandIn([list(range(4))]), "shared")
-    evaluator.taker = ChunkTaker(LocalCounter(), 1)
-    evaluator.samples_and_centroid(es)
-    edges = evaluator.sample_chunks.edges[0]
+    evaluator = Evaluator(task, 1, NodeStandIn([list(range(4))]), taker=ChunkTaker(LocalCounter(), 1))
+    GenerationStep(es, evaluator, None, 1, max_steps=0).samples()
+    edges = evaluator.chunks("samples", 3).edges[0]
     rule = [pairs_built(int(a), int(b), 3, 3) for a, b in zip(edges[:-1], edges[1:])]
     assert [b for b in rule if b] == built
     assert sum(rule) > 3  # chunks cut pairs: some are built twice
@@ -352,7 +352,7 @@ def test_measure_times_a_real_generation_of_a_small_run(tmp_path, normalize):
     phases = {0, 1} if normalize else {0, 1, costs_mod.FOLDED}
     assert set(tails["phase"]) == phases and len(tails["phase"]) == 2 * len(phases) * (1 + 1 + 2)
     generation, cpu, wall, noise, choose = costs["updates"][0]
-    assert generation == 3 and 0 < noise < cpu < wall + 1e-3 and choose > 0
+    assert generation == 3 and 0 < noise < cpu < wall + 1e-3 and choose == 0.0  # choosing is tell's: in cpu
     table = CostTable(costs)
     assert simulate_generation(table, 3, 1, Network()).seconds > 0
     assert table.setup[0] >= meta["conditions_s"]

@@ -20,7 +20,7 @@ from evoseed.bundled import erdpole_config, hopper_v5_config
 from evoseed.config import load_config
 from evoseed.envs.double_pole import DoublePole
 from evoseed.errors import EvoseedError
-from evoseed.evaluation.evaluator import values_sent_per_generation
+from evoseed.evaluation.plan import values_sent_per_generation
 from evoseed.policies import LSTM
 from evoseed.rollouts.double_pole import DoublePoleRollout
 from evoseed.rollouts.lanes import DoublePoleLanes

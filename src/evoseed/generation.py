@@ -112,30 +112,28 @@ class GenerationStep:
         samples, self._next_samples = self._next_samples, None
         carried_in, carried_out, self._carried_seconds = self._carried_seconds, 0.0, 0.0
         if samples is None:
-            samples, _ = evaluator.evaluate(es.keyed_candidates(), stop=lambda: stop.read(g if self.tested else g + 1),
-                                            before=before)
+            samples = self.samples(stop=lambda: stop.read(g if self.tested else g + 1), before=before)
             before = None
         stopping = samples.stop_requested
         state.steps += samples.steps
         times, rank_seconds = samples.times, [samples.rank_seconds]
 
         t_update = time.perf_counter()
-        share = RankShare(samples.pairs_here, self.comm.allreduce_sum_int64)
-        info = es.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, share=share)
-        update_s = time.perf_counter() - t_update - share.comm_seconds
+        info, comm_s = self.update(samples)
+        update_s = time.perf_counter() - t_update - comm_s
 
         if self.tested:
             x_gen = np.asarray(info["test_candidate"], dtype=np.float64)
             read_stop = lambda: stop.read(g + 1)  # noqa: E731 - the test is g's last phase
             if self._next_generation_certain():
-                following, test = evaluator.evaluate(es.keyed_candidates(), (x_gen, state.generation), read_stop, before)
+                following, test = self.test_and_next_samples(x_gen, stop=read_stop, before=before)
                 stopping = stopping or following.stop_requested
                 if stopping:  # the run stops after this generation: a resume runs them again; their time was spent here
                     times, rank_seconds = times + following.times, rank_seconds + [following.rank_seconds]
                 else:  # their share of the phase is the next generation's
                     self._next_samples, carried_out = following, following.times.total
             else:
-                _, test = evaluator.evaluate(test=(x_gen, state.generation), stop=read_stop, before=before)
+                test = self.test(x_gen, stop=read_stop, before=before)
                 stopping = stopping or test.stop_requested
             state.steps += test.steps
             times, rank_seconds = times + test.times, rank_seconds + [test.rank_seconds]
@@ -151,7 +149,7 @@ class GenerationStep:
             check_same_state(self.comm, state.fingerprint(), state.generation)
         end = time.perf_counter()
         update_s += end - t_check
-        times = times + PhaseTimes(comm=share.comm_seconds)
+        times = times + PhaseTimes(comm=comm_s)
         self._carried_seconds = carried_out
         record = GenerationRecord(
             generation=state.generation, steps=state.steps, best_fitness=state.best_fitness,
@@ -162,6 +160,28 @@ class GenerationStep:
             idle_share=idle_share(*rank_seconds), nan_fitness=info["nan_count"],
             generation_steps=state.steps - steps_before, tested=self.tested)
         return record, stopping
+
+    # -- the pieces, each as :meth:`run` uses it (a measurement times them one by one) -----------
+
+    def samples(self, stop=False, before=None):
+        """The phase of the strategy's candidates and centroid: :class:`evoseed.evaluation.SampleResults`."""
+        return self.evaluator.evaluate(self.strategy.keyed_candidates(), stop=stop, before=before)[0]
+
+    def test(self, x_gen: np.ndarray, stop=False, before=None):
+        """The generalisation test of ``x_gen``, the generation just updated: :class:`~evoseed.evaluation.TestResults`."""
+        return self.evaluator.evaluate(test=(x_gen, self.strategy.state.generation), stop=stop, before=before)[1]
+
+    def test_and_next_samples(self, x_gen: np.ndarray, stop=False, before=None):
+        """:meth:`test` and the next generation's :meth:`samples` in one phase: (samples, test)."""
+        return self.evaluator.evaluate(self.strategy.keyed_candidates(), (x_gen, self.strategy.state.generation),
+                                       stop, before)
+
+    def update(self, samples) -> tuple[dict, float]:
+        """The strategy's update from the samples' fitness, the sum over the ranks its own: (its information,
+        the seconds the sums spent communicating)."""
+        share = RankShare(samples.pairs_here, self.comm.allreduce_sum_int64)
+        info = self.strategy.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, share=share)
+        return info, share.comm_seconds
 
     def _next_generation_certain(self) -> bool:
         """Whether the generation after this one runs whatever its test costs (budget left beyond a test

@@ -53,10 +53,10 @@ class TestResults:
 class Evaluator:
     """Runs the episodes of a run's phases on this rank, with every other rank of ``comm``.
 
-    ``counter``: the node's shared chunk counter (default ``comm.work_counter()``; a measurement passes
-    its own)."""
+    ``taker``: how this rank takes chunks (default: from the node's shared counter, ``comm.work_counter()``;
+    a measurement passes its own)."""
 
-    def __init__(self, task, seed: int, comm, counter=None):
+    def __init__(self, task, seed: int, comm, taker: ChunkTaker | None = None):
         config = task.config
         self.task, self.seed, self.comm = task, seed, comm
         self.ntrials, self.nttrials = config.policy.ntrials, config.policy.nttrials
@@ -65,7 +65,7 @@ class Evaluator:
         self.stats_width = 2 * task.ninputs + 1
         self.groups = comm.node_groups()
         node = next(k for k, g in enumerate(self.groups) if comm.rank in g)
-        self.taker = ChunkTaker(comm.work_counter() if counter is None else counter, len(self.groups[node]))
+        self.taker = ChunkTaker(comm.work_counter(), len(self.groups[node])) if taker is None else taker
         self.test_conditions = plan.test_starts(task, seed, self.nttrials)
         self._chunks: dict[tuple[str, int], object] = {}  # (phase kind, pairs) -> its chunks
         self._buffer = np.empty((0, task.nparams))

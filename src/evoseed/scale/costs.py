@@ -177,7 +177,7 @@ def stream_overheads(task, repeats: int = 3, calls: int = 2000) -> tuple[float, 
 
 def pairs_built(lo: int, hi: int, episodes: int, pairs: int) -> int:
     """Pairs whose two candidates a sample chunk of items [lo, hi) builds: every pair one of its
-    items belongs to, whole (the rule of ``Evaluator.samples_and_centroid``: a pair cut by a chunk
+    items belongs to, whole (the rule of :func:`evoseed.evaluation.plan.sample_plan`: a pair cut by a chunk
     edge is built by both chunks, a single-episode chunk builds a whole pair)."""
     first, last = lo // episodes, (hi - 1) // episodes
     if first >= 2 * pairs:
@@ -213,6 +213,13 @@ class NodeStandIn:
         return np.concatenate([self._before, np.asarray(local, dtype=np.float64), self._after]), sizes
 
 
+class _NoStop:
+    """A stop request that is never made (the measured generations run whole)."""
+
+    def read(self, generation: int) -> bool:
+        return False
+
+
 def node_groups(ranks: int, cores_per_node: int) -> list[list[int]]:
     """Consecutive ranks, nodes filled in order (what ``comm.node_groups()`` gives a packed job)."""
     return [list(range(lo, min(ranks, lo + cores_per_node))) for lo in range(0, ranks, cores_per_node)]
@@ -228,8 +235,10 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     """Measure ``generations`` generations after the checkpoint in ``run_dir``: every chunk of every
     layout (ranks, cores per node) in ``layouts``, each ``repeats`` times; the dict :func:`save` writes."""
     from evoseed.config import load_config
+    from evoseed.es.strategy import RankShare
     from evoseed.evaluation import Evaluator
-    from evoseed.evaluation.evaluator import CONDITIONS_AHEAD
+    from evoseed.evaluation.plan import centroid_starts
+    from evoseed.generation import GenerationStep
     from evoseed.io.run_folder import RunFolder
     from evoseed.parallel.base import SerialCommunicator
     from evoseed.task import Task
@@ -254,103 +263,98 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     timed_task = _TimedTask(task)
     lanes = int(getattr(task.rollout, "lanes", 1))
     B, E = config.adapt.pairs, config.policy.ntrials
+    checksumeach = config.adapt.checksumeach
 
-    conditions: dict = {}  # the episode starts, drawn CONDITIONS_AHEAD generations at a time, shared by all
+    def node_step(timed, groups, node=0, strategy=None):
+        """The generation step of node ``node`` of ``groups``, all of whose chunks this process runs through
+        ``timed``, in order (one taker), on ``strategy`` (default the run's)."""
+        stand_in = NodeStandIn(groups, node)
+        evaluator = Evaluator(timed, seed, stand_in, taker=ChunkTaker(LocalCounter(), 1))
+        return GenerationStep(strategy or es, evaluator, stand_in, checksumeach, max_steps=0)
 
-    def node_evaluator(timed, groups, node=0):
-        """An evaluator that runs every chunk of node ``node`` of ``groups`` through ``timed``, in order (one
-        taker), sharing the episode starts' draw with the others (so no layout's set-up holds it; its cost a
-        generation is timed apart)."""
-        evaluator = Evaluator(timed, seed, NodeStandIn(groups, node), run.noise_mode)
-        evaluator.taker = ChunkTaker(LocalCounter(), 1)
-        evaluator._conditions_ahead = conditions
-        return evaluator
+    def serial_step(timed, strategy=None):
+        """One rank's generation step (every chunk, the sums over one rank), with no phase shared by two
+        generations."""
+        comm = SerialCommunicator()
+        step = GenerationStep(strategy or es, Evaluator(timed, seed, comm), comm, checksumeach, max_steps=0)
+        if step.normalisation is not None:  # the run's statistics, as the training holds them
+            step.normalisation.stats = run.normalisation.stats
+        return step
 
-    warm = node_evaluator(task, [[0]])  # numba caches loaded outside the timings
+    warm = node_step(task, [[0]])  # numba caches loaded outside the timings
     c0 = time.process_time()
-    warm._centroid_conditions(es.state.generation + 1)
-    conditions_s = (time.process_time() - c0) / CONDITIONS_AHEAD
-    warm_samples = warm.samples_and_centroid(es)
-    warm.generalisation(es.state.centroid, es.state.generation + 1)
+    centroid_starts(task, seed, es.state.generation + 1, E)
+    conditions_s = time.process_time() - c0
+    warm_samples = warm.samples()
+    warm.test(es.state.centroid)
     es.noise.weighted_sum(es.state.generation + 1, np.arange(B), es.pair_weights(warm_samples.fitness))
 
     folds = not config.policy.normalize and config.policy.nttrials > 0
     last_phase = FOLDED if folds else 1  # the generation's last phase: the update follows it
-
-    def phases(evaluator):
-        """The phases timed in each layout: samples + centroid, the test, and (as the training runs them
-        without ``normalize``) both in one phase."""
-        both = ((FOLDED, evaluator.folded_chunks),) if folds else ()
-        return ((0, evaluator.sample_chunks), (1, evaluator.test_chunks)) + both
+    phase_kinds = ((0, "samples"), (1, "test")) + (((FOLDED, "folded"),) if folds else ())
 
     chunk_rows, tails, sample_steps, test_steps, updates, done = [], [], [], [], [], []
     for _ in range(generations):
         generation = es.state.generation + 1
-        if run.obs_stats is not None:  # normalize = 1: the generation's normalisation, as Run.generation sets it
-            task.network.set_normalization(*run.obs_stats.mean_std())
+        before = copy.deepcopy(es)  # the state this generation starts from, which every timed layout runs on
         serial_task = _TimedTask(task)  # one rank's chunks, taken in order: the episodes in item order
-        serial = node_evaluator(serial_task, [[0]])
-        samples = serial.samples_and_centroid(es)
+        step = serial_step(serial_task, before)
+        if step.normalisation is not None:  # normalize = 1: the generation's normalisation, as the training sets it
+            step.normalisation.apply()
+        samples = step.samples()
         sample_steps.append(np.concatenate([c[4] for c in serial_task.calls]))
         serial_task.calls.clear()
-        x_gen = es.generalisation_candidate(samples.fitness, samples.centroid_fitness)
-        test = serial.generalisation(x_gen, generation)
-        test_steps.append(np.concatenate([c[4] for c in serial_task.calls]))
-        assert (sample_steps[-1].sum(), test_steps[-1].sum()) == (samples.steps, test.steps)
-        if run.obs_stats is not None:  # the next generation's normalisation (the timed runs below keep this one's)
-            run.obs_stats.add(samples.stats)
-            run.obs_stats.add(test.stats)
-        # the update as the generation loop runs it (the pair weights, the noise sum, tell, the best
-        # generalisation) and choosing what to test, each timed on a copy of the state right after the
-        # generation's last phase, where the training runs them: their code cold after the kernel's (three to ten
-        # times what a loop of calls gives); the least over every layout and attempt
-        noise_sum = es.noise.quantized_sum if run.noise_mode == "reduce" else es.noise.weighted_sum
+        x_gen = copy.deepcopy(before).tell(samples.fitness, centroid_fitness=samples.centroid_fitness)["test_candidate"]
 
-        def update(e) -> tuple[float, float]:
-            """(CPU seconds of the noise sum, CPU seconds of the rest): in the reduce mode the exact sum of
-            every pair here (this process owns them all), handed to tell; in the shared mode tell
-            regenerates them itself (all of it then counted as the rest)."""
+        def update(strategy) -> tuple[float, float]:
+            """(CPU seconds of the noise sum, CPU seconds of the rest) of the step's update on ``strategy``. In
+            the reduce mode the exact sum of every pair is formed here first (this process owns them all) and
+            handed to the update as the ranks' sum; in the shared mode the update regenerates the pairs
+            itself (all of it then counted as the rest)."""
+            w_b = strategy.pair_weights(samples.fitness)
             c0 = time.process_time()
-            w_b = e.pair_weights(samples.fitness)
+            total = None
+            if strategy.noise_mode == "reduce":
+                total = strategy.noise.quantized_sum(generation, np.arange(B), w_b)
             c1 = time.process_time()
-            summed = None
-            if run.noise_mode == "reduce":
-                summed = noise_sum(generation, np.arange(B), w_b).astype(np.float64) / float(2**philox.QUANTUM_BITS)
-            c2 = time.process_time()
-            e.tell(samples.fitness, centroid_fitness=samples.centroid_fitness, noise_sum=summed)
-            e.update_best_generalisation(test.fitness, x_gen)
-            return c2 - c1, (c1 - c0) + (time.process_time() - c2)
+            if total is None:
+                serial_step(serial_task, strategy).update(samples)
+            else:
+                strategy.tell(samples.fitness, centroid_fitness=samples.centroid_fitness,
+                              share=RankShare(np.zeros(0, np.int64), lambda local: local + total))
+            return c1 - c0, time.process_time() - c1
 
-        cold = {"noise": [], "rest": [], "wall": [], "choose": []}
+        # the update, and choosing what to test, each timed on a copy of the state right after the generation's
+        # last phase, where the training runs them: their code cold after the kernel's (three to ten times what
+        # a loop of calls gives); the least over every layout and attempt
+        cold = {"noise": [], "rest": [], "wall": []}
         best: dict[tuple, list] = {}  # (ranks, per_node, node, phase, chunk) -> row, least CPU over attempts
         tail_best: dict[tuple, list] = {}
         for attempt in range(repeats):  # attempts outermost: a burst of load on a shared machine hits one only
             for ranks, per_node in layouts:
                 groups = node_groups(ranks, per_node)
                 for node in range(len(groups)):
-                    evaluator = node_evaluator(timed_task, groups, node)
-                    for phase, chunks in phases(evaluator):
+                    for phase, kind in phase_kinds:
                         last = phase == last_phase
-                        copy_of_es = copy.deepcopy(es) if last else None  # for the update after it, made before
+                        copy_of_es = copy.deepcopy(before)  # the phase's own (the folded one updates nothing)
+                        layout = node_step(timed_task, groups, node, copy_of_es)
+                        chunks = layout.evaluator.chunks(kind, B)
                         timed_task.calls.clear()
                         begin = (time.process_time(), time.perf_counter())
                         # the stand-in's other ranks report nothing: the means of the phase's returns, which only
                         # the timings are kept of, take unset values
                         with np.errstate(invalid="ignore"):
                             if phase == 0:
-                                evaluator.samples_and_centroid(es)
+                                layout.samples()
                             elif phase == 1:
-                                evaluator.generalisation(x_gen, generation)
+                                layout.test(x_gen)
                             else:  # the training's one phase: (these) samples, then the test
-                                evaluator.test_and_next_samples(x_gen, es)
+                                layout.test_and_next_samples(x_gen)
                         end = (time.process_time(), time.perf_counter())
                         if last:  # what follows the phase in the generation loop, timed there
-                            w0, c0 = time.perf_counter(), time.process_time()
-                            copy_of_es.generalisation_candidate(samples.fitness, samples.centroid_fitness)
-                            c1 = time.process_time()
-                            noise_cpu, rest_cpu = update(copy_of_es)
+                            w0 = time.perf_counter()
+                            noise_cpu, rest_cpu = update(copy.deepcopy(before))
                             cold["wall"].append(time.perf_counter() - w0)
-                            cold["choose"].append(c1 - c0)
                             cold["noise"].append(noise_cpu)
                             cold["rest"].append(rest_cpu)
                         edges = chunks.edges[node]
@@ -376,9 +380,15 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                             tail_best[key] = row
         chunk_rows += list(best.values())
         tails += list(tail_best.values())
-        update(es)  # for real: the next generation
+        # the generation for real, through the step, on the run's state: the next generation starts from it
+        real = serial_step(serial_task)
+        serial_task.calls.clear()
+        record, _ = real.run(_NoStop())
+        test_steps.append(np.concatenate([c[4] for c in serial_task.calls])[-config.policy.nttrials:]
+                          if config.policy.nttrials else np.zeros(0, np.int64))
+        assert record.generation_steps == int(sample_steps[-1].sum() + test_steps[-1].sum())
         least = {k: min(v) for k, v in cold.items()}
-        updates.append((generation, least["noise"] + least["rest"], least["wall"], least["noise"], least["choose"]))
+        updates.append((generation, least["noise"] + least["rest"], least["wall"], least["noise"], 0.0))
         done.append(generation)
         if out is not None:
             out(f"generation {generation}: {int(sample_steps[-1].sum())} sample steps, "
@@ -390,7 +400,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     return {
         "meta": {"version": COSTS_VERSION, "config": str(config.path), "environment": config.adapt.environment,
                  "nparams": task.nparams, "pairs": B, "ntrials": E, "nttrials": config.policy.nttrials,
-                 "noise_mode": run.noise_mode, "lanes": lanes, "seed": seed, "run_dir": str(run_dir),
+                 "noise_mode": es.noise_mode, "lanes": lanes, "seed": seed, "run_dir": str(run_dir),
                  "generations": done, "layouts": [list(x) for x in layouts], "repeats": repeats,
                  "clock": "process_time", "load_average": list(os.getloadavg()),
                  "feed_s": feed_s, "stream_s": stream_s, "checkpoint_s": checkpoint_s,
@@ -412,6 +422,7 @@ CHUNK_COLUMNS = ("generation", "ranks", "per_node", "node", "phase", "chunk", "l
                  "iterations", "pairs", "cpu_s", "gap_cpu_s", "wall_s", "gap_wall_s")
 #: a measured phase's after-chunks seconds (report, gather, placing the returns) on one node
 TAIL_COLUMNS = ("generation", "ranks", "per_node", "node", "phase", "chunks", "cpu_s", "wall_s")
+#: (choosing what to test is part of the update, ``tell``: its column is 0)
 UPDATE_COLUMNS = ("generation", "cpu_s", "wall_s", "noise_cpu_s", "choose_cpu_s")
 
 

@@ -53,6 +53,7 @@ class _TimedItems(ChunkAtATime):
 def main(argv: list[str] | None = None) -> int:
     from evoseed.config import load_config
     from evoseed.evaluation import Evaluator
+    from evoseed.generation import GenerationStep
     from evoseed.io.run_folder import RunFolder
     from evoseed.parallel import get_communicator
     from evoseed.task import Task
@@ -70,32 +71,30 @@ def main(argv: list[str] | None = None) -> int:
     task = Task(config)
     run = Run(config, args.seed, folder, comm, task, quiet=True)
     run.restore(*folder.read_checkpoint(args.seed, config, task.nparams))
-    es = run.es
     timed = _TimedItems(task)
-    evaluator = Evaluator(timed, args.seed, comm, run.noise_mode)
     groups = comm.node_groups()
     node = next(k for k, g in enumerate(groups) if comm.rank in g)
-    counter = _RecordingCounter(evaluator.taker.counter)
-    evaluator.taker = ChunkTaker(counter, len(groups[node]))
+    counter = _RecordingCounter(comm.work_counter())
+    evaluator = Evaluator(timed, args.seed, comm, taker=ChunkTaker(counter, len(groups[node])))
+    step = GenerationStep(run.es, evaluator, comm, config.adapt.checksumeach, max_steps=0)  # no phase shared
     timed.mark = time.perf_counter()
-    evaluator.samples_and_centroid(es)  # warm-up generation (numba caches), not reported
+    step.samples()  # warm-up (numba caches), not reported: a phase changes no state
     rows = []
     for _ in range(args.generations):
-        generation = es.state.generation + 1
-        for phase in (0, 1):
+        generation = run.es.state.generation + 1
+        for phase, kind in ((0, "samples"), (1, "test")):
             timed.calls.clear()
             counter.values.clear()
             comm.barrier()
             timed.mark = time.perf_counter()
             if phase == 0:
-                samples = evaluator.samples_and_centroid(es)
-                chunks = evaluator.sample_chunks
-                x_gen = es.generalisation_candidate(samples.fitness, samples.centroid_fitness)
+                samples = step.samples()
+                info, _ = step.update(samples)
                 seconds = samples.rank_seconds
             else:
-                test = evaluator.generalisation(x_gen, generation)
-                chunks = evaluator.test_chunks
+                test = step.test(info["test_candidate"])
                 seconds = test.rank_seconds
+            chunks = evaluator.chunks(kind, run.es.pairs)
             n = chunks.count(node)
             mine = {"rank": comm.rank, "values": list(counter.values), "calls": list(timed.calls),
                     "seconds": float(seconds[comm.rank])}
@@ -104,8 +103,6 @@ def main(argv: list[str] | None = None) -> int:
             for r in everyone:
                 r["ids"] = [v - base for v in r["values"] if v - base < n]
             rows.append((generation, phase, n, everyone, chunks.edges[node]))
-        es.tell(samples.fitness, centroid_fitness=samples.centroid_fitness)
-        es.update_best_generalisation(test.fitness, x_gen)
     if comm.rank == 0:
         print(f"{comm.size} ranks, one node; per generation and phase: chunks a rank and busy ms, real / simulated "
               f"on the same chunks' seconds")

@@ -1,6 +1,6 @@
 """The real scheduler on P virtual ranks, over the costs of a measured generation (docs/scaling.md section 2).
 
-The chunks are the training's own: :func:`evoseed.evaluation.evaluator.phase_chunks` cuts each phase
+The chunks are the training's own: :func:`evoseed.evaluation.plan.phase_chunks` cuts each phase
 into node ranges and guided chunks (:mod:`evoseed.evaluation.schedule`) for the node groups of a
 packed job. Within a node the ranks start the phase together after its set-up (every rank builds
 the phase's episode starts), and a rank that is free takes the next chunk from the node's counter
@@ -21,7 +21,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from evoseed.evaluation.evaluator import chunk_genotypes, folded_chunks, phase_chunks
+from evoseed.evaluation.plan import chunk_genotypes, folded_chunks, phase_chunks
 from evoseed.evaluation.schedule import guided_chunks, node_ranges
 from evoseed.evaluation.wire import values_sent_per_rank
 from evoseed.scale.costs import CHUNK_COLUMNS, FOLDED, TAIL_COLUMNS, ChunkCost, fit_nonnegative, node_groups, pairs_built
@@ -120,7 +120,7 @@ def stream_node(edges: np.ndarray, gap_s: np.ndarray, steps: np.ndarray, cost: C
 
 def phase_edges(meta: dict, ranks: int, cores_per_node: int, phase: int) -> list[np.ndarray]:
     """Per node, the chunk edges of a phase (0 samples + centroid, 1 generalisation test, 2 both): the
-    training's own (:func:`evoseed.evaluation.evaluator.phase_chunks`, ``folded_chunks``, for the packed
+    training's own (:func:`evoseed.evaluation.plan.phase_chunks`, ``folded_chunks``, for the packed
     job's node groups)."""
     groups = node_groups(ranks, cores_per_node)
     if phase == FOLDED:
