@@ -220,7 +220,7 @@ def test_bench_train_row_of_a_one_generation_run(tmp_path):
     (before: ZeroDivisionError in numpy's average, a traceback)."""
     import numpy as np
 
-    from evoseed.bench import _print_train, _train_row
+    from evoseed.bench.train import _train_row, print_train
 
     columns = "generation,steps,seconds,idle_share,evaluate_s,wait_s,comm_s,noise_s,update_s"
     (tmp_path / "S1.csv").write_text(f"{columns}\n1,300,0.5,0.25,0.4,0.05,0.01,0.01,0.01\n")
@@ -230,7 +230,7 @@ def test_bench_train_row_of_a_one_generation_run(tmp_path):
     assert row["idle_share_thirds"] == [0.25, None, None] and row["idle_share"] == 0.25
     row.pop("_stats")
     lines = []
-    _print_train({"config": "c.ini", "maxmsteps": 0.001, "cores": 2, "repeat": 1, "identical_stats": True,
+    print_train({"config": "c.ini", "maxmsteps": 0.001, "cores": 2, "repeat": 1, "identical_stats": True,
                   "runs": [row]}, lines.append)
     assert "25.0%/  -  /  -  " in lines[-1]
     json.dumps(row)
@@ -238,12 +238,12 @@ def test_bench_train_row_of_a_one_generation_run(tmp_path):
 
 def test_bench_run_that_fails_is_one_line(monkeypatch):
     """A benchmark's ``evoseed train`` that fails: one line (its own error above), not a CalledProcessError."""
-    from evoseed import bench
+    from evoseed.bench import train
     from evoseed.errors import EvoseedError
 
     monkeypatch.setattr(subprocess, "run", lambda *a, **k: SimpleNamespace(returncode=2))
     with pytest.raises(EvoseedError, match=r"bench: the run evoseed train -f x.ini failed \(exit status 2\)"):
-        bench._run_quietly([sys.executable, "-m", "evoseed", "train", "-f", "x.ini"])
+        train.run_quietly([sys.executable, "-m", "evoseed", "train", "-f", "x.ini"])
 
 
 # -- the defaults of an installed package -------------------------------------------------------
@@ -251,9 +251,11 @@ def test_bench_run_that_fails_is_one_line(monkeypatch):
 
 def default_paths(monkeypatch) -> dict[str, Path]:
     """The file each bench command reads when not told one, caught where it would be read."""
-    from evoseed import bench, bench_env
-    from evoseed.scale import costs as costs_mod
-    from evoseed.scale.model import run_scale
+    from evoseed import bench
+    from evoseed.bench import env as bench_env
+    from evoseed.bench import train as bench_train
+    from evoseed.bench.scale import costs as costs_mod
+    from evoseed.bench.scale.model import run_scale
 
     seen = {}
 
@@ -266,7 +268,7 @@ def default_paths(monkeypatch) -> dict[str, Path]:
             raise Caught
         return read
 
-    monkeypatch.setattr(bench, "bench_train", catch("bench train"))
+    monkeypatch.setattr(bench_train, "bench_train", catch("bench train"))
     monkeypatch.setattr(bench_env, "bench_env", catch("bench env"))
     monkeypatch.setattr(costs_mod, "load", catch("bench scale"))
     for call in (lambda: bench.run_bench("train"), lambda: bench.run_bench("env"), lambda: run_scale()):
@@ -294,7 +296,7 @@ def test_default_files_lie_inside_the_installed_package(monkeypatch):
 
 
 def test_bundled_hopper_config_is_the_clones():
-    from evoseed.bundled import hopper_v5_config
+    from evoseed.bench.bundled import hopper_v5_config
 
     assert hopper_v5_config().read_bytes() == (ROOT / "configs" / "Hopper-v5.ini").read_bytes()
 

@@ -76,7 +76,7 @@ def test_bench_env_times_every_layer(environment):
     adapter only for PyBullet."""
     from pathlib import Path
 
-    from evoseed.bench_env import PARTS, bench_env
+    from evoseed.bench.env import PARTS, bench_env
     if environment.endswith("BulletEnv-v0"):
         pytest.importorskip("pybullet_envs")
         from evoseed.published import published_dir
@@ -92,7 +92,7 @@ def test_bench_env_times_every_layer(environment):
     assert per["physics"] > 0 or environment == "CartPole-v1"  # CartPole's physics is inline Python
     # the same episodes through the training path (Task.items) take the same number of steps
     from evoseed import keys
-    from evoseed.bench_env import _genotypes
+    from evoseed.bench.env import _genotypes
     from evoseed.config import load_config
     from evoseed.task import Task, episode_seeds
 

@@ -2,7 +2,7 @@
 benchmark command.
 
 The compiled protocol (:mod:`evoseed.rollouts.dpnv`, the rules in :mod:`evoseed.envs.dpnv`) is held equal, bit for bit, to the plain-Python one
-(:mod:`evoseed.envs.dpnv_reference`, its own physics and fitness; both use evoseed's own sin and cos, so
+(:mod:`evoseed.reference.dpnv`, its own physics and fitness; both use evoseed's own sin and cos, so
 no libm difference can come in). The physics is checked against numbers worked out by hand and against an
 RK4 written here with libm (to 1e-12). ``tests/data/dpnv_solution.npy`` is a network that
 ``evoseed bench dpnv --algo openai-es --runs 1 --seed 2`` found (4,420 evaluations): both paths must
@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from evoseed import bench_dpnv
-from evoseed.bench_dpnv import make_network, run_once
+from evoseed.bench import dpnv as bench_dpnv
+from evoseed.bench.dpnv import make_network, run_once
 from evoseed.cli import main
-from evoseed.envs import dpnv_reference as reference
+from evoseed.reference import dpnv as reference
 from evoseed.envs import physics
 from evoseed.envs.dpnv import LONG_TEST_STEPS, START_STATE, TRIAL_STEPS, generalisation_starts, gruau_fitness
 from evoseed.rollouts.dpnv import DPNV
@@ -277,7 +277,7 @@ def test_run_outcomes_are_those_of_the_full_tests(monkeypatch):
 
 def test_population_strategies_run_on_dpnv():
     """Each registry entry runs through the driver: whole generations of lambda within the budget."""
-    from evoseed.bench_dpnv import POPULATION_SETTINGS, STRATEGIES
+    from evoseed.bench.dpnv import POPULATION_SETTINGS, STRATEGIES
 
     assert set(STRATEGIES) == {"openai-es", "sss", "cmaes", "xnes", "snes"}
     for algo, settings in POPULATION_SETTINGS.items():

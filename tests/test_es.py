@@ -16,7 +16,7 @@ from evoseed.es.adam import adam_step, es_step_compiled
 from evoseed.es.noise import PerturbationSource, perturbation
 from evoseed.keys import EPISODES, GENERALISATION, NOISE, keyed_rng
 from evoseed.es.openai_es import INITIAL_BEST, WEIGHT_DECAY
-from evoseed.es.reference import reference_generation
+from evoseed.reference.openai_es import reference_generation
 from evoseed.es.shaping import centered_ranks, pair_weights, ranked_pair_weights, same_values
 
 

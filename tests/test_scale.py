@@ -1,4 +1,4 @@
-"""evoseed.scale: the scheduler simulator against hand-computed cases, the network model's formulas against
+"""evoseed.bench.scale: the scheduler simulator against hand-computed cases, the network model's formulas against
 its stated figures, the measurement's chunk rule against the evaluator's, the CLI's error path."""
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ import pytest
 
 from evoseed.cli import main
 from evoseed.evaluation.schedule import guided_chunks, node_ranges
-from evoseed.scale import costs as costs_mod
-from evoseed.scale.costs import CHUNK_COLUMNS, TAIL_COLUMNS, ChunkCost, lane_iterations, pairs_built
-from evoseed.scale.model import WHAT_IF_RANKS, losses, predict, what_ifs
-from evoseed.scale.network import INFINIBAND_HDR, SHARED_MEMORY, Link, Network, flat_allgather
-from evoseed.scale.simulate import (CHECKPOINT_S, CostTable, WhatIf, phase_edges, schedule_node, simulate_generation,
+from evoseed.bench.scale import costs as costs_mod
+from evoseed.bench.scale.costs import CHUNK_COLUMNS, TAIL_COLUMNS, ChunkCost, lane_iterations, pairs_built
+from evoseed.bench.scale.model import WHAT_IF_RANKS, losses, predict, what_ifs
+from evoseed.bench.scale.network import INFINIBAND_HDR, SHARED_MEMORY, Link, Network, flat_allgather
+from evoseed.bench.scale.simulate import (CHECKPOINT_S, CostTable, WhatIf, phase_edges, schedule_node, simulate_generation,
                                     stream_node)
 
 
@@ -202,7 +202,7 @@ def test_pairs_built_is_the_evaluators_rule(tmp_path):
     from evoseed.evaluation import Evaluator
     from evoseed.evaluation.schedule import ChunkTaker
     from evoseed.parallel.base import LocalCounter
-    from evoseed.scale.costs import NodeStandIn
+    from evoseed.bench.scale.costs import NodeStandIn
     from evoseed.task import Task
 
     ini = tmp_path / "small.ini"

@@ -11,7 +11,7 @@ from evoseed.config import ConfigError, parse_config
 from evoseed.errors import EvoseedError
 from evoseed.es.cmaes import CMAES, CMAParameters
 from evoseed.es.noise import perturbation
-from evoseed.es.reference_population import reference_cmaes, reference_snes, reference_sss, reference_xnes
+from evoseed.reference.population import reference_cmaes, reference_snes, reference_sss, reference_xnes
 from evoseed.es.registry import POPULATION_STRATEGIES
 from evoseed.es.snes import SNES
 from evoseed.es.sss import SSS

@@ -2,7 +2,7 @@
 
     PYTHONPATH=src python tools/dpnv_check_solution.py [GENOTYPE.npy]   (default tests/data/dpnv_solution.npy)
 
-The compiled kernel (evoseed.rollouts.dpnv) and the plain-Python reference (evoseed.envs.dpnv_reference) each run
+The compiled kernel (evoseed.rollouts.dpnv) and the plain-Python reference (evoseed.reference.dpnv) each run
 the 100,000-step test and all 625 generalisation trials; the script prints both step counts and both
 scores and exits 1 if any trial differs. tests/test_dpnv.py runs the long test and a sample of 25 starts;
 this is the whole check (about half a minute in Python), quoted in docs/dpnv.md.
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from evoseed.bench_dpnv import make_network
-from evoseed.envs import dpnv_reference as reference
+from evoseed.bench.dpnv import make_network
+from evoseed.reference import dpnv as reference
 from evoseed.envs.dpnv import LONG_TEST_STEPS, START_STATE, TRIAL_STEPS
 from evoseed.rollouts.dpnv import DPNV
 

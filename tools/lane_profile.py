@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit
 
 import evoseed  # noqa: F401  (numba's settings: cache folder, vector width)
-from evoseed.bench import reference_genotypes
+from evoseed.bench.rollout import reference_genotypes
 from evoseed.policies.compiled import normalization
 from evoseed.policies.lanes import new_lane_buffers, policy_step_lanes
 from evoseed.policies.networks import LSTM

@@ -235,13 +235,13 @@ _LINE_BREAKS = frozenset("\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029")  # what str
 def _bench(args) -> None:
     """``evoseed bench WHAT``, its options checked before any benchmark starts (not in its 10th run)."""
     if args.what == "dpnv":
-        from evoseed.bench_dpnv import DEFAULT_BUDGET, bench_dpnv
+        from evoseed.bench.dpnv import DEFAULT_BUDGET, bench_dpnv
 
         bench_dpnv(args.algo, args.runs, budget=DEFAULT_BUDGET if args.budget is None else args.budget,
                    seed=args.seed, as_json=args.json)
         return
     if args.what == "scale":
-        from evoseed.scale.model import run_scale
+        from evoseed.bench.scale.model import run_scale
 
         run_scale(args.config, costs_path=args.costs, as_json=args.json, measure_dir=args.measure)
         return

@@ -20,7 +20,7 @@ Wieland 1991). Sources, and where evoseed departs from them, are in docs/dpnv.md
 This module holds the protocol's facts (start, grid, fitness, thresholds). The compiled trials are
 :mod:`evoseed.rollouts.dpnv` (with the rollouts: the only modules that step the compiled networks); they
 integrate with :func:`evoseed.envs.physics.step_state`, so DPNV is the shared physics with other constants,
-not a copy. :mod:`evoseed.envs.dpnv_reference` is a plain-Python implementation of the same protocol that
+not a copy. :mod:`evoseed.reference.dpnv` is a plain-Python implementation of the same protocol that
 ``tests/test_dpnv.py`` holds equal to the compiled one, bit for bit.
 """
 

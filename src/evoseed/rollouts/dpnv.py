@@ -3,7 +3,7 @@
 The rules are :mod:`evoseed.envs.dpnv` (and docs/dpnv.md); the physics is :mod:`evoseed.envs.physics` with
 the constants :data:`evoseed.envs.physics.DPNV`, the network the one compiled policy step
 (:func:`evoseed.policies.compiled.policy_step`). ``tests/test_dpnv.py`` holds these trials equal, bit for
-bit, to the plain-Python reference :mod:`evoseed.envs.dpnv_reference`.
+bit, to the plain-Python reference :mod:`evoseed.reference.dpnv`.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ stand-in communicator of P ranks (:class:`NodeStandIn`: this process is the firs
 other ranks report nothing) and a counter of one taker, so this process runs *all* the chunks of node k
 of a P-rank generation: chunk sizes from half a phase down to single episodes, on the same generation.
 
-The simulator (:mod:`evoseed.scale.simulate`) uses those measured chunks as they are. For chunks not
+The simulator (:mod:`evoseed.bench.scale.simulate`) uses those measured chunks as they are. For chunks not
 measured (other chunkings: the what-ifs) the module fits the cost of *any* chunk (:class:`ChunkCost`):
 the lane kernel (docs/lanes.md) advances up to ``lanes`` episodes a step, and an iteration of its loop
 costs u + v * busy lanes, so a chunk costs ``u * iterations + v * steps`` (iterations: greedy list
@@ -21,7 +21,7 @@ what a phase does after its chunks (placing every rank's returns).
 
 Seconds are process CPU seconds (``time.process_time``): on a shared machine another job's share of
 the core does not count, which is what a dedicated cluster core would give; wall seconds are kept
-too, for the validation against runs on this machine (:mod:`evoseed.scale.validate`).
+too, for the validation against runs on this machine (:mod:`evoseed.bench.scale.validate`).
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from evoseed.evaluation.wire import Report
 from evoseed.parallel.base import LocalCounter
 
 COSTS_VERSION = 1
-#: the phase code of a generation's one phase (samples, then the test), as in :mod:`evoseed.scale.simulate`
+#: the phase code of a generation's one phase (samples, then the test), as in :mod:`evoseed.bench.scale.simulate`
 FOLDED = 2
 
 

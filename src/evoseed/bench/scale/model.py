@@ -1,7 +1,7 @@
 """``evoseed bench scale``: predicted time a generation and efficiency for 1 to 1024 ranks, and what limits each.
 
 Efficiency at P ranks is T(1) / (P T(P)), T the simulated time of a generation
-(:mod:`evoseed.scale.simulate`) averaged over the measured generations. The rank-seconds a
+(:mod:`evoseed.bench.scale.simulate`) averaged over the measured generations. The rank-seconds a
 generation loses, P T(P) - T(1), are split into named terms; the largest one is the limit:
 
 - ``lanes part-empty``: the episodes cost more at P ranks than on one rank's lanes, which run full
@@ -16,7 +16,7 @@ generation loses, P T(P) - T(1), are split into named terms; the largest one is 
 - ``update noise``: the update on every rank (shared noise mode: every rank regenerates all pairs), and
   the rest that does not divide (choosing what to test, the checksum; rank 0's checkpoint, every 10
   generations at the start of a phase, costs its own seconds and what the schedule loses to it);
-- ``allgather``: the phases' collectives (:mod:`evoseed.scale.network`);
+- ``allgather``: the phases' collectives (:mod:`evoseed.bench.scale.network`);
 - ``placing returns``: after the chunks, every rank decodes every report and places every return.
 """
 
@@ -26,11 +26,11 @@ import json
 
 import numpy as np
 
-from evoseed.bundled import scale_costs
+from evoseed.bench.bundled import scale_costs
 from evoseed.errors import EvoseedError
-from evoseed.scale import costs as costs_mod
-from evoseed.scale.network import Network
-from evoseed.scale.simulate import CHECKPOINT_EACH, CostTable, GenerationResult, WhatIf, folds_test, simulate_generation
+from evoseed.bench.scale import costs as costs_mod
+from evoseed.bench.scale.network import Network
+from evoseed.bench.scale.simulate import CHECKPOINT_EACH, CostTable, GenerationResult, WhatIf, folds_test, simulate_generation
 
 RANKS = (1, 2, 4, 8, 16, 32, 64, 128, 256, 512, 1024)
 #: the committed measurement of configs/ErDpole.ini, bundled (docs/scaling.md says how it was made)

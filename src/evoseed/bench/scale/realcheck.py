@@ -1,10 +1,10 @@
 """The simulated scheduler against the real one, on the same chunks' recorded costs (docs/scaling.md section 5).
 
-``mpiexec -n P python -m evoseed.scale.realcheck RUN_DIR [--generations G]`` evaluates the G generations
-after the checkpoint of the run in RUN_DIR (as :mod:`evoseed.scale.costs` does, but on P real MPI ranks,
+``mpiexec -n P python -m evoseed.bench.scale.realcheck RUN_DIR [--generations G]`` evaluates the G generations
+after the checkpoint of the run in RUN_DIR (as :mod:`evoseed.bench.scale.costs` does, but on P real MPI ranks,
 the real shared-memory counter and the real exchange). On every rank a thin wrapper records which
 chunks it took (the counter's values) and each chunk's seconds (its gap and its episodes, wall clock).
-Rank 0 then feeds those very seconds, chunk by chunk, to :func:`evoseed.scale.simulate.schedule_node`
+Rank 0 then feeds those very seconds, chunk by chunk, to :func:`evoseed.bench.scale.simulate.schedule_node`
 and prints, per generation and phase, the chunks each rank took and its busy seconds, real and
 simulated: the scheduler model is then the only difference. Nothing of the project's code changes.
 """
@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 from evoseed.evaluation.schedule import ChunkTaker
-from evoseed.scale.costs import ChunkAtATime
-from evoseed.scale.simulate import schedule_node
+from evoseed.bench.scale.costs import ChunkAtATime
+from evoseed.bench.scale.simulate import schedule_node
 
 
 class _RecordingCounter:
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     from evoseed.task import Task
     from evoseed.train import Run
 
-    parser = argparse.ArgumentParser(prog="mpiexec -n P python -m evoseed.scale.realcheck")
+    parser = argparse.ArgumentParser(prog="mpiexec -n P python -m evoseed.bench.scale.realcheck")
     parser.add_argument("run_dir")
     parser.add_argument("--generations", type=int, default=2)
     parser.add_argument("--seed", type=int, default=1)

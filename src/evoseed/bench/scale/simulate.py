@@ -7,9 +7,9 @@ the phase's episode starts), and a rank that is free takes the next chunk from t
 (ties: the lower rank), as :class:`evoseed.evaluation.schedule.ChunkTaker` hands them out; a chunk
 costs one take, the gap before its episodes (building its pairs' candidates) and its episodes.
 Every rank takes once more to find the phase over. Then every rank gathers every rank's report
-(two Allgatherv, :mod:`evoseed.scale.network`) and places all returns, and the next phase starts
+(two Allgatherv, :mod:`evoseed.bench.scale.network`) and places all returns, and the next phase starts
 when the slowest rank is done. A chunk's seconds are the measured ones of that very chunk when the
-costs file holds it (:mod:`evoseed.scale.costs`), else the fitted chunk cost of its episodes.
+costs file holds it (:mod:`evoseed.bench.scale.costs`), else the fitted chunk cost of its episodes.
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ import numpy as np
 from evoseed.evaluation.evaluator import chunk_genotypes, folded_chunks, phase_chunks
 from evoseed.evaluation.schedule import guided_chunks, node_ranges
 from evoseed.evaluation.wire import values_sent_per_rank
-from evoseed.scale.costs import CHUNK_COLUMNS, FOLDED, TAIL_COLUMNS, ChunkCost, fit_nonnegative, node_groups, pairs_built
-from evoseed.scale.network import Network
+from evoseed.bench.scale.costs import CHUNK_COLUMNS, FOLDED, TAIL_COLUMNS, ChunkCost, fit_nonnegative, node_groups, pairs_built
+from evoseed.bench.scale.network import Network
 
 
 @dataclass
@@ -145,7 +145,7 @@ class CostTable:
     the fitted chunk cost, the per-phase set-up and after-chunks costs; ``clock`` ``cpu`` or ``wall``."""
 
     def __init__(self, costs: dict, clock: str = "cpu"):
-        from evoseed.scale.costs import fit_chunk_cost
+        from evoseed.bench.scale.costs import fit_chunk_cost
 
         self.costs, self.meta, self.clock = costs, costs["meta"], clock
         ch = costs["chunks"]

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from evoseed.errors import EvoseedError
-from evoseed.scale.network import Network
-from evoseed.scale.simulate import CostTable, simulate_generation, writes_checkpoint
+from evoseed.bench.scale.network import Network
+from evoseed.bench.scale.simulate import CostTable, simulate_generation, writes_checkpoint
 
 #: the published mpi4py version: 38% less time on 4 cores than on 1
 PUBLISHED_4_CORE_SPEEDUP = 1.0 / (1.0 - 0.38)
@@ -96,15 +96,15 @@ def print_validation(result: dict, out=print) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m evoseed.scale.validate RUN_DIR_1 RUN_DIR_2 [--costs FILE.npz] [--seed S]``: runs of
+    """``python -m evoseed.bench.scale.validate RUN_DIR_1 RUN_DIR_2 [--costs FILE.npz] [--seed S]``: runs of
     ``evoseed train -w 1`` and ``-w 2`` (same seed, past the costs file's generations) beside the model."""
     import argparse
     import sys
 
-    from evoseed.scale import costs as costs_mod
-    from evoseed.scale.model import DEFAULT_COSTS
+    from evoseed.bench.scale import costs as costs_mod
+    from evoseed.bench.scale.model import DEFAULT_COSTS
 
-    parser = argparse.ArgumentParser(prog="python -m evoseed.scale.validate")
+    parser = argparse.ArgumentParser(prog="python -m evoseed.bench.scale.validate")
     parser.add_argument("one_rank_run")
     parser.add_argument("two_rank_run")
     parser.add_argument("--costs", default=str(DEFAULT_COSTS))

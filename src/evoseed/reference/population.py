@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .noise import perturbation
+from evoseed.es.noise import perturbation
 
 __all__ = ["reference_sss", "reference_snes", "reference_xnes", "reference_cmaes"]
 

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .noise import perturbation
+from evoseed.es.noise import perturbation
 
 __all__ = ["reference_generation"]
 
