@@ -194,10 +194,8 @@ def main(argv: list[str] | None = None) -> int:
         elif args.command == "plot":
             import json
 
-            from evoseed.published import published_dir
             from evoseed.plot import plot_runs
-
-            from evoseed.plot import run_environment
+            from evoseed.published import published_dir, run_environment
 
             reference = args.reference
             if reference == "evorobotpy":  # the bundled runs of the task at hand

@@ -33,6 +33,7 @@ import numpy as np
 
 from evoseed.errors import EvoseedError
 from evoseed.io.files import OutputError, atomic_output, load_stats
+from evoseed.published import run_environment
 from evoseed.record import STAT_FIELDS
 
 __all__ = ["plot_runs", "load_run", "step_marks", "value_at_mark", "curve_band", "PlotError"]
@@ -283,27 +284,6 @@ def _draw(curves: list[tuple[dict, dict[int, np.ndarray], str, float]], log_x: b
             fig.savefig(tmp, format=fmt)
     except OutputError as err:
         raise PlotError(str(err)) from None
-
-
-def run_environment(folder: Path) -> str | None:
-    """The ``[ADAPT] environment`` of the run in ``folder``: from the config its manifest names,
-    else from the folder's only ``.ini`` (evorobotpy keeps its ini beside the results); None if unknown."""
-    import configparser
-    import json
-
-    candidates = sorted(folder.glob("*.ini"))
-    try:
-        candidates = [folder / json.loads((folder / "evoseed-run.json").read_text())["config"]]
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
-    if len(candidates) != 1:
-        return None
-    parser = configparser.ConfigParser(strict=False, interpolation=None)
-    try:
-        parser.read(candidates[0])
-        return parser.get("ADAPT", "environment", fallback=None)
-    except (configparser.Error, OSError, UnicodeDecodeError):
-        return None
 
 
 def _check_same_task(outdir: Path, reference_dir: Path, out, option: str = "--reference") -> None:

@@ -4,7 +4,8 @@
 experiment (``xhopper``, ``xhalfcheetah``, ``xant``, ``xwalker``, ``xhumanoid``, ``xacrobot``,
 ``xmountaincarcontinuous``): each experiment's ``.ini`` as evorobotpy ships it, its ``bestgS<s>.npy``,
 ``statS<s>.npy`` and ``S<s>.fit`` (see ``data/evorobotpy/README.md``); ``xpendulum``, ``xdiscrim`` and
-``xpredprey`` hold only their ``.ini`` (evoseed refuses them).
+``xpredprey`` hold only their ``.ini`` (evoseed refuses them). :func:`run_environment` reads the task of
+any run folder, theirs or evoseed's.
 """
 
 from __future__ import annotations
@@ -25,10 +26,29 @@ def published_dirs() -> list[Path]:
     return [root] + sorted(p for p in root.iterdir() if p.is_dir() and any(p.glob("statS*.npy")))
 
 
+def run_environment(folder: Path) -> str | None:
+    """The ``[ADAPT] environment`` of the run in ``folder``: from the config its manifest names,
+    else from the folder's only ``.ini`` (evorobotpy keeps its ini beside the results); None if unknown."""
+    import configparser
+    import json
+
+    candidates = sorted(folder.glob("*.ini"))
+    try:
+        candidates = [folder / json.loads((folder / "evoseed-run.json").read_text())["config"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    if len(candidates) != 1:
+        return None
+    parser = configparser.ConfigParser(strict=False, interpolation=None)
+    try:
+        parser.read(candidates[0])
+        return parser.get("ADAPT", "environment", fallback=None)
+    except (configparser.Error, OSError, UnicodeDecodeError):
+        return None
+
+
 def find_published_dir(environment: str) -> Path | None:
     """The bundled folder of evorobotpy's runs of ``environment``, or None if it published none."""
-    from evoseed.plot import run_environment
-
     return next((f for f in published_dirs() if run_environment(f) == environment), None)
 
 
@@ -39,8 +59,6 @@ def published_dir(environment: str | None) -> Path:
     folder = find_published_dir(environment)
     if folder is not None:
         return folder
-    from evoseed.plot import run_environment
-
     known = ", ".join(e for e in (run_environment(f) for f in published_dirs()) if e)
     raise EvoseedError(f"--reference: evorobotpy published no runs of {environment} (it did of: {known}); "
                        f"give a folder with --reference DIR")
