@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from evoseed.io.checkpoint import load_checkpoint, save_checkpoint
-from evoseed.job_output import MPI, OURS, classify, parse_mpi_text, split_interleaved
-from evoseed.job_report import (EXIT_PROCESS_DIED, MpiReport, RankProcess, checkpoint_phrase, explain_ending,
+from evoseed.launch.job_output import MPI, OURS, classify, parse_mpi_text, split_interleaved
+from evoseed.launch.job_report import (EXIT_PROCESS_DIED, MpiReport, RankProcess, checkpoint_phrase, explain_ending,
                                 resume_hint, who_died)
 from evoseed.record import LOG_FIELDS
 

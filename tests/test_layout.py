@@ -124,3 +124,54 @@ def test_no_block_of_four_lines_written_twice():
             seen[window].append(f"{path.relative_to(PACKAGE)}:{lines[i][0]}")
     repeated = {w: places for w, places in seen.items() if len(places) > 1}
     assert not repeated, "\n".join(f"{places}: {w}" for w, places in list(repeated.items())[:5])
+
+
+def test_only_the_command_line_imports_the_benchmarks():
+    """Measurement lives in ``evoseed.bench``: cli.py is its one user outside it (docs/layout.md)."""
+    bench = {name for name in MODULES if name == "evoseed.bench" or name.startswith("evoseed.bench.")}
+    users = sorted(name for name, deps in GRAPH.items() if deps & bench and name not in bench)
+    assert users == ["evoseed.cli"], users
+    assert not [name for name in MODULES if name.rpartition(".")[2].startswith("bench") and name not in bench]
+
+
+def test_the_oracles_are_for_the_tests_alone():
+    """``evoseed.reference`` holds readable oracles the tests hold the fast paths to: nothing in the
+    package imports them."""
+    oracles = {name for name in MODULES if name.startswith("evoseed.reference")}
+    assert oracles >= {"evoseed.reference.openai_es", "evoseed.reference.population", "evoseed.reference.dpnv"}
+    assert not sorted(name for name, deps in GRAPH.items() if deps & oracles and name not in oracles)
+
+
+def test_published_does_not_import_plot():
+    assert "evoseed.plot" not in GRAPH["evoseed.published"]
+
+
+def _environment_after(code: str, first: str = "") -> tuple[dict, dict, str]:
+    """(os.environ before, after ``code``, numba's cache folder) in a fresh Python that ran ``first``
+    before, NUMBA_CACHE_DIR and NUMBA_CPU_FEATURES unset."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "NUMBA_CPU_FEATURES")}
+    env["PYTHONPATH"] = os.pathsep.join([str(PACKAGE.parent), env.get("PYTHONPATH", "")])
+    program = (f"import json, os\n{first}\nbefore = dict(os.environ)\n" + code +
+               "\nimport numba\nprint(json.dumps([before, dict(os.environ), numba.config.CACHE_DIR]))")
+    out = subprocess.run([sys.executable, "-c", program], env=env, capture_output=True, text=True, check=True).stdout
+    return json.loads(out.splitlines()[-1])
+
+
+def test_import_evoseed_changes_no_environment_variable():
+    """numba's cache folder and CPU features go to ``numba.config``, not to os.environ, whether numba
+    is loaded after evoseed (the usual order) or before it; the folder is named after the compiled
+    sources' hash."""
+    from evoseed import _numba_setup
+
+    for code in ("import evoseed, numba", "import numba, evoseed"):
+        before, after, cache_dir = _environment_after(code)
+        assert after == before, code
+        assert cache_dir == _numba_setup.cache_dir(), code
+    # the training's own imports too (threadpoolctl and gymnasium set one variable each when imported)
+    before, after, cache_dir = _environment_after("import evoseed.train", first="import threadpoolctl, gymnasium")
+    assert after == before and cache_dir == _numba_setup.cache_dir()

@@ -4,7 +4,7 @@ import subprocess
 import sys
 import textwrap
 
-from evoseed.launch import find_mpiexec
+from evoseed.launch.workers import find_mpiexec
 
 SCRIPT = textwrap.dedent("""
     import json, sys, time

@@ -323,7 +323,7 @@ def test_plain_resume_runs_on_as_many_workers_as_before(tmp_path, uninterrupted)
 
 def test_plain_resume_says_when_it_runs_on_fewer_workers(tmp_path, uninterrupted, capsys):
     """A run started on more workers than this machine has cores resumes on the cores, saying so."""
-    from evoseed.launch import resume_workers
+    from evoseed.launch.workers import resume_workers
 
     config, _ = uninterrupted
     out = tmp_path / "out"

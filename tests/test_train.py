@@ -70,7 +70,7 @@ def test_files_identical_for_1_2_3_workers(tmp_path, same, wdecay, mode, split):
 
 
 def test_mpiexec_launch_matches_serial(tmp_path):
-    from evoseed.launch import find_mpiexec
+    from evoseed.launch.workers import find_mpiexec
 
     config = small_config(tmp_path, maxmsteps=0.03)
     assert cli("train", "-f", config, "-d", tmp_path / "a", "-q").returncode == 0

@@ -152,24 +152,24 @@ def run() -> None:
     ``train`` records stop signals from its first moment (before numba and MPI load), and ignores
     them once it is over: Python's exit puts default handlers back, and a late stop signal (a third
     Ctrl-C, a forwarded SIGUSR1) must not kill a process that has already written everything.
-    A rank started by ``-w`` first says who it is (:func:`evoseed.job_report.register_rank`), so that
+    A rank started by ``-w`` first says who it is (:func:`evoseed.launch.job_report.register_rank`), so that
     the launcher can name it should it die.
     """
     argv = sys.argv[1:]
     training = argv[:1] == ["train"]
     if training:
-        from evoseed.job_report import register_rank
+        from evoseed.launch.job_report import register_rank
         from evoseed.signals import catch_early
 
         catch_early()
         register_rank()
     code = main(argv)
     if training:
-        from evoseed.launch import EXIT_FILE_VARIABLE
+        from evoseed.launch.workers import EXIT_FILE_VARIABLE
         from evoseed.signals import ignore_stops
 
         ignore_stops()
-        exit_file = os.environ.get(EXIT_FILE_VARIABLE)  # a rank of -w under Open MPI (evoseed.launch)
+        exit_file = os.environ.get(EXIT_FILE_VARIABLE)  # a rank of -w under Open MPI (evoseed.launch.workers)
         if exit_file and code:
             with open(exit_file, "a") as f:
                 f.write(f"{code}\n")
@@ -260,7 +260,7 @@ def _bench(args) -> None:
 
 def _bench_ranks(text: str) -> tuple[int, ...]:
     """``--ranks``: comma-separated positive counts that ``train -w`` takes here."""
-    from evoseed.launch import check_worker_count
+    from evoseed.launch.workers import check_worker_count
 
     # ASCII digits only: int() would also take "1_0", " 2" and other scripts' digits
     if not all(r.isascii() and r.isdigit() for r in text.split(",")):
@@ -328,7 +328,7 @@ def _resume_refusal(option: str, args, manifest: dict) -> str:
 
 
 def _train(args, argv: list[str]) -> int:
-    from evoseed.launch import launch_workers, resume_workers
+    from evoseed.launch.workers import launch_workers, resume_workers
     from evoseed.parallel import launched_by_mpi
 
     if args.resume is not None:

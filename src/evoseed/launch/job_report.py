@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from evoseed.errors import EvoseedError
-from evoseed.job_output import MpiReport
+from evoseed.launch.job_output import MpiReport
 
 #: exit status of ``evoseed train -w N`` when a rank or mpiexec died (a signal, an exit without a word
 #: from evoseed): the run folder and its last checkpoint are usable, ``--resume`` continues.

@@ -85,19 +85,19 @@ def launch_workers(args, argv: list[str]) -> int:
     stdin (it would stop in a background group) and, on Linux, the same SIGUSR1 should this process
     die without passing anything on. The exit status of a stopped run is 128 + the first signal.
 
-    mpiexec's output is read here (:mod:`evoseed.job_output`): evoseed's lines go on as they come,
+    mpiexec's output is read here (:mod:`evoseed.launch.job_output`): evoseed's lines go on as they come,
     MPI's own text goes to the run folder's ``evoseed-mpi.log``. Should the job end abnormally (a rank
     or mpiexec killed, an exit without a word from evoseed), one line says which process died, how, the
     last checkpoint and the ``--resume`` command, and the exit status is
-    :data:`evoseed.job_report.EXIT_PROCESS_DIED` (docs/exit_codes.md).
+    :data:`evoseed.launch.job_report.EXIT_PROCESS_DIED` (docs/exit_codes.md).
     """
     import signal
     import subprocess
 
     from evoseed.config import load_config, override_budget
     from evoseed.io.files import ensure_output_dir
-    from evoseed.job_output import OutputForwarder, parse_mpi_text
-    from evoseed.job_report import (RANKS_FILE_VARIABLE, Ending, RankWatcher, end_orphans, explain_ending, read_ranks,
+    from evoseed.launch.job_output import OutputForwarder, parse_mpi_text
+    from evoseed.launch.job_report import (RANKS_FILE_VARIABLE, Ending, RankWatcher, end_orphans, explain_ending, read_ranks,
                                     resume_hint)
     from evoseed.signals import FORWARDED, received_early
 
@@ -176,7 +176,7 @@ def _log_mpi_text(args, command: list[str], pid: int, lines: list[str], abnormal
     if it holds more than Hydra's list of exit codes (printed at every end)."""
     import time
 
-    from evoseed.job_output import append_log
+    from evoseed.launch.job_output import append_log
 
     if not abnormal and all(" Exit codes: " in line for line in lines):
         return
