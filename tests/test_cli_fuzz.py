@@ -36,7 +36,7 @@ def small_enough(config) -> bool:
         c = load_config(config)
     except EvoseedError:
         return True
-    episodes = c.adapt.pairs * c.policy.ntrials
+    episodes = c.adapt.sample_size * c.policy.ntrials
     if episodes >= 10**11:  # far beyond any machine's memory: refused at once
         return True
     return episodes <= 10**4 and c.policy.nttrials <= 100 and c.policy.maxsteps <= 10**4

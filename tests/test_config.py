@@ -66,14 +66,14 @@ def check_message(err: ConfigError, source: str) -> str:
 def test_erdpole_loads_with_evorobotpy_values():
     cfg = load_config(ERDPOLE)
     a, p = cfg.adapt, cfg.policy
-    assert (a.maxmsteps, a.environment, a.stepsize, a.noise_std, a.pairs) == (
+    assert (a.maxmsteps, a.environment, a.stepsize, a.noise_std, a.sample_size) == (
         10000, "ErDpole", 0.01, 0.02, 250)
     assert (a.wdecay, a.sameenvcond, a.saveeach) == (0, 1, 1)
     assert (p.ntrials, p.nttrials, p.maxsteps, p.nhiddens, p.nlayers, p.bias) == (
         10, 500, 1000, 10, 1, 1)
     assert (p.out_type, p.architecture, p.afunction, p.winit) == (2, 3, 3, 0)
     assert (p.action_noise, p.normalize, p.clip) == (0, 0, 0)
-    assert isinstance(a.maxmsteps, float) and isinstance(a.pairs, int)
+    assert isinstance(a.maxmsteps, float) and isinstance(a.sample_size, int)
     assert a.maxsteps_total == 10_000_000_000
     assert cfg.path == str(ERDPOLE)
 
@@ -94,7 +94,7 @@ def test_defaults_for_absent_keys():
     assert cfg.adapt == AdaptConfig(environment="ErDpole")
     assert cfg.policy == PolicyConfig()
     a, p = cfg.adapt, cfg.policy
-    assert (a.maxmsteps, a.stepsize, a.noise_std, a.pairs, a.wdecay, a.sameenvcond) == (
+    assert (a.maxmsteps, a.stepsize, a.noise_std, a.sample_size, a.wdecay, a.sameenvcond) == (
         1.0, 0.01, 0.02, 20, 0, 0)
     assert (a.evalcenter, a.saveeach, a.saveeachg, a.fromgeneration) == (1, 60, 0, 0)
     assert (a.nrobots, a.heterogeneous, a.algo) == (1, 0, "Salimans")
@@ -113,14 +113,14 @@ def test_defaults_for_absent_keys():
 def test_keys_are_case_insensitive(spelling):
     cfg = parse_config(f"{ADAPT_MIN}{spelling} = 0.5\nSAMPLESIZE = 7\n[POLICY]\nNHiddens = 3\n")
     assert cfg.adapt.noise_std == 0.5
-    assert cfg.adapt.pairs == 7
+    assert cfg.adapt.sample_size == 7
     assert cfg.policy.nhiddens == 3
 
 
 def test_colon_delimiter_comments_and_crlf():
     text = "; comment\r\n[ADAPT]\r\n# another\r\nenvironment: ErDpole\r\nsampleSize : 5\r\n"
     cfg = parse_config(text)
-    assert (cfg.adapt.environment, cfg.adapt.pairs) == ("ErDpole", 5)
+    assert (cfg.adapt.environment, cfg.adapt.sample_size) == ("ErDpole", 5)
 
 
 def test_missing_policy_section_means_all_defaults():
@@ -427,13 +427,13 @@ def test_replace_keeps_validating():
     small = replace(cfg, adapt=replace(cfg.adapt, maxmsteps=0.01))
     assert small.adapt.maxsteps_total == 10_000 and small.policy == cfg.policy
     with pytest.raises(ConfigError, match=r"\[ADAPT\] sampleSize = 0"):
-        replace(cfg.adapt, pairs=0)
+        replace(cfg.adapt, sample_size=0)
     with pytest.raises(ConfigError, match=r"\[POLICY\] nhiddens = 0"):
         replace(cfg.policy, nhiddens=0)  # LSTM
     with pytest.raises(ConfigError, match=r"\[ADAPT\] algo = 'pepg': not supported"):
         replace(cfg.adapt, algo="pepg")
     with pytest.raises(ConfigError, match="expected an integer >= 1"):
-        replace(cfg.adapt, pairs=2.5)
+        replace(cfg.adapt, sample_size=2.5)
 
 
 def test_numbers_are_coerced_to_the_field_type():
@@ -445,7 +445,7 @@ def test_numbers_are_coerced_to_the_field_type():
 def test_configs_are_frozen_and_hashable():
     cfg = load_config(ERDPOLE)
     with pytest.raises(dataclasses.FrozenInstanceError):
-        cfg.adapt.pairs = 3  # type: ignore[misc]
+        cfg.adapt.sample_size = 3  # type: ignore[misc]
     assert hash(cfg) == hash(load_config(ERDPOLE))
 
 

@@ -324,7 +324,7 @@ def test_reduce_noise_mode_is_openai_es_only():
     with pytest.raises(ConfigError, match=r"x.ini: \[ADAPT\] noise_mode = 'reduce': not supported by evoseed "
                                           r"with algo = CMAES"):
         parse_config(config_text("CMAES", extra="noise_mode = reduce\n"), source="x.ini")
-    assert parse_config(config_text("Salimans", sample_size=7, extra="noise_mode = reduce\n")).adapt.pairs == 7
+    assert parse_config(config_text("Salimans", sample_size=7, extra="noise_mode = reduce\n")).adapt.sample_size == 7
 
 
 @pytest.mark.parametrize("algo", ["pepg", "coevo2", "coevo2r"])

@@ -181,7 +181,7 @@ class AdaptConfig:
     maxmsteps: float = _key(1.0, _MAXMSTEPS, resumable=True)      # budget in millions of steps
     stepsize: float = _key(0.01, _above(0))                       # Adam learning rate
     noise_std: float = _key(0.02, _above(0), ini="noiseStdDev")   # perturbation std deviation
-    pairs: int = _key(20, _at_least(1), ini="sampleSize")         # antithetic pairs a generation
+    sample_size: int = _key(20, _at_least(1), ini="sampleSize")   # OpenAI-ES: antithetic pairs; the others: lambda
     wdecay: int = _key(0, _FLAG)                                  # weight decay
     sameenvcond: int = _key(0, _FLAG)                             # same episode seeds for all
     evalcenter: int = _key(1, _default_only(1, lambda v: v == 0), ini="evalCenter")  # also evaluate the centre
@@ -202,8 +202,8 @@ class AdaptConfig:
     def __post_init__(self) -> None:
         _validate(self)
         if self.algo != "Salimans":  # a population of sampleSize candidates, shared out in pairs
-            if self.pairs % 2:
-                raise _fail(f"[ADAPT] sampleSize = {self.pairs}: not supported by evoseed with algo = {self.algo} "
+            if self.sample_size % 2:
+                raise _fail(f"[ADAPT] sampleSize = {self.sample_size}: not supported by evoseed with algo = {self.algo} "
                             f"(its population is sampleSize candidates, evaluated in pairs; supported: an even "
                             f"number >= 2)")
             if self.noise_mode == "reduce":

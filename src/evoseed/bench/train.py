@@ -104,7 +104,7 @@ def _train_row(outdir: Path, seed: int, n: int, wall: float, cores: int, cfg, ta
         "idle_share_thirds": [_idle_share(log, t) for t in thirds],
         "idle_share": float(np.average(log["idle_share"], weights=log["seconds"])),
         "bytes_sent_per_generation_per_rank": 8 * sent_values,
-        "broadcast_design_bytes_per_generation_per_worker": 8 * task.nparams + 8 * (2 * cfg.adapt.pairs) / n,
+        "broadcast_design_bytes_per_generation_per_worker": 8 * task.nparams + 8 * (2 * cfg.adapt.sample_size) / n,
         "_stats": (outdir / f"statS{seed}.npy").read_bytes(),
     }
 

@@ -39,28 +39,28 @@ def make_strategy(adapt, x0: ArrayLike, seed: int, saved_noise_mode: str | None 
     the mode it started with); the other strategies rebuild what they need on every rank."""
     if adapt.algo == "Salimans":
         noise_mode = (saved_noise_mode or "reduce") if adapt.noise_mode == "auto" else adapt.noise_mode
-        return OpenAIES(x0, pairs=adapt.pairs, noise_std=adapt.noise_std, stepsize=adapt.stepsize,
+        return OpenAIES(x0, pairs=adapt.sample_size, noise_std=adapt.noise_std, stepsize=adapt.stepsize,
                         wdecay=bool(adapt.wdecay), seed=seed, noise_mode=noise_mode)
     if adapt.algo == "SSS":
-        return SSS(x0, popsize=adapt.pairs, seed=seed, noise_std=adapt.noise_std)
-    return POPULATION_STRATEGIES[adapt.algo](x0, popsize=adapt.pairs, seed=seed)
+        return SSS(x0, popsize=adapt.sample_size, seed=seed, noise_std=adapt.noise_std)
+    return POPULATION_STRATEGIES[adapt.algo](x0, popsize=adapt.sample_size, seed=seed)
 
 
 def describe(adapt) -> str:
     """The strategy and its population in a few words, for a run's first line."""
     if adapt.algo == "Salimans":
-        return f"{adapt.pairs} pairs"
-    return f"{adapt.algo}, population {adapt.pairs}"
+        return f"{adapt.sample_size} pairs"
+    return f"{adapt.algo}, population {adapt.sample_size}"
 
 
 def candidates_per_generation(adapt) -> int:
     """The genotypes a generation evaluates besides the centroid: OpenAI-ES's sampleSize pairs, or the
     population strategies' sampleSize candidates."""
-    return 2 * adapt.pairs if adapt.algo == "Salimans" else adapt.pairs
+    return 2 * adapt.sample_size if adapt.algo == "Salimans" else adapt.sample_size
 
 
 def state_floats(adapt, nparams: int) -> int:
     """The floats a strategy keeps beyond a dozen vectors of ``nparams``: its matrices, and a population
     strategy's candidates (rebuilt whole in its update)."""
-    population = 0 if adapt.algo == "Salimans" else adapt.pairs
+    population = 0 if adapt.algo == "Salimans" else adapt.sample_size
     return (STATE_MATRICES.get(adapt.algo, 0) * nparams + population) * nparams

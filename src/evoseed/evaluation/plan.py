@@ -45,7 +45,7 @@ def chunk_genotypes(nparams: int) -> int:
 def phase_chunks(config, nparams: int, groups: list[list[int]], pairs: int | None = None) -> tuple[PhaseChunks, PhaseChunks]:
     """The chunks of a generation's two phases (samples + centroid, generalisation test) for these nodes;
     ``pairs`` candidate pairs a generation (default the config's sampleSize)."""
-    pairs = config.adapt.pairs if pairs is None else pairs
+    pairs = config.adapt.sample_size if pairs is None else pairs
     ntrials = config.policy.ntrials
     max_chunk = (chunk_genotypes(nparams) - 4) * ntrials
     items = (2 * pairs + 1) * ntrials

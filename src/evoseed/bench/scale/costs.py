@@ -262,7 +262,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     es = run.es
     timed_task = _TimedTask(task)
     lanes = int(getattr(task.rollout, "lanes", 1))
-    B, E = config.adapt.pairs, config.policy.ntrials
+    B, E = es.pairs, config.policy.ntrials  # candidate pairs (a population strategy's lambda / 2)
     checksumeach = config.adapt.checksumeach
 
     def node_step(timed, groups, node=0, strategy=None):

@@ -183,7 +183,7 @@ def run_scale(config: str | None = None, costs_path: str | None = None, as_json:
             from evoseed.config import load_config
 
             cfg = load_config(config)
-            want = (cfg.adapt.pairs, cfg.policy.ntrials, cfg.policy.nttrials)
+            want = (cfg.adapt.sample_size, cfg.policy.ntrials, cfg.policy.nttrials)
             have = (costs["meta"]["pairs"], costs["meta"]["ntrials"], costs["meta"]["nttrials"])
             if want != have:
                 raise EvoseedError(f"-f {config}: (pairs, ntrials, nttrials) = {want}, but the costs file was "

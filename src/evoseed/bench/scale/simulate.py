@@ -136,7 +136,7 @@ def folds_test(meta: dict) -> bool:
 
 def _config(meta: dict):
     """The config fields :func:`phase_chunks` reads, from a costs file's meta."""
-    return SimpleNamespace(adapt=SimpleNamespace(pairs=meta["pairs"]),
+    return SimpleNamespace(adapt=SimpleNamespace(sample_size=meta["pairs"]),
                            policy=SimpleNamespace(ntrials=meta["ntrials"], nttrials=meta["nttrials"]))
 
 
