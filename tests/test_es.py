@@ -12,12 +12,12 @@ from hypothesis import strategies as st
 
 import evoseed.es.openai_es as openai_es_module
 from evoseed.es import ESState, OpenAIES
-from evoseed.es.adam import adam_step, es_step_compiled
+from evoseed.es.adam import adam_step, es_step
 from evoseed.es.noise import PerturbationSource, perturbation
 from evoseed.keys import EPISODES, GENERALISATION, NOISE, keyed_rng
 from evoseed.es.openai_es import INITIAL_BEST, WEIGHT_DECAY
 from evoseed.es.reference import reference_generation
-from evoseed.es.shaping import centered_ranks, pair_weights, ranked_pair_weights, same_values
+from evoseed.es.shaping import centered_ranks, pair_weights, ranked_pair_weights
 
 
 def sphere_fitness(x_n: np.ndarray) -> float:
@@ -205,8 +205,8 @@ def test_candidates_are_rows_of_ask():
 @settings(max_examples=80, deadline=None)
 @given(st.lists(st.sampled_from([-2.0, -1.0, 0.0, 0.5, 1.0, 3.0, np.nan, np.inf, -np.inf]), min_size=1, max_size=30)
        .map(lambda v: v + v[:1] if len(v) % 2 else v))
-def test_compiled_pair_weights_equal_the_readable_ranks(values):
-    """The fast path's one compiled call gives the readable functions' doubles (ties, NaN and
+def test_ranked_pair_weights_equal_the_readable_ranks(values):
+    """The generation's one ranking gives the readable functions' doubles (ties, NaN and
     infinities ranked worst), the count of non-finite values, the top of the stable sort and the
     first best value's index."""
     fitness = np.array(values, dtype=float)
@@ -218,8 +218,8 @@ def test_compiled_pair_weights_equal_the_readable_ranks(values):
     assert bad == int((~np.isfinite(fitness)).sum())
 
 
-def test_compiled_es_step_equals_the_readable_one():
-    """g = sum / 2B, d = -g (+ 0.005 c with weight decay), Adam, c + delta: the compiled pass gives the
+def test_es_step_equals_the_readable_one():
+    """g = sum / 2B, d = -g (+ 0.005 c with weight decay), Adam, c + delta: the whole step gives the
     readable numpy steps' doubles, step after step."""
     rng = np.random.default_rng(5)
     for decay in (0.0, WEIGHT_DECAY):
@@ -229,11 +229,11 @@ def test_compiled_es_step_equals_the_readable_one():
             g = noise_sum / 500
             d = -g + decay * c if decay else -g
             delta, m_expected, v_expected = adam_step(m, v, t, d, 0.01)
-            got = es_step_compiled(c, m, v, t, noise_sum, 500, decay, 0.01)
+            got = es_step(c, m, v, t, noise_sum, 500, decay, 0.01)
             assert [a.tobytes() for a in got] == [(c + delta).tobytes(), m_expected.tobytes(), v_expected.tobytes()]
             c, m, v = got
     with pytest.raises(ValueError):
-        es_step_compiled(c, m, v, 0, noise_sum, 500, 0.0, 0.01)
+        es_step(c, m, v, 0, noise_sum, 500, 0.0, 0.01)
 
 
 # -- Adam ------------------------------------------------------------------------------------
@@ -400,20 +400,6 @@ def test_infinite_fitness_is_worst_too():
     assert info["nan_count"] == 2
     assert es.state.best_fitness == 2.0
     np.testing.assert_array_equal(np.argsort(info["utilities"], kind="stable")[:2], [0, 2])
-
-
-def test_the_ranking_is_reused_only_for_equal_fitness_values():
-    """OpenAI-ES ranks a generation's fitness once for its three callers: equal values (NaN too) give the
-    kept ranking, any changed value a new one, so an array changed in place is never ranked stale."""
-    es = OpenAIES(np.zeros(4), pairs=3, seed=2)
-    f = np.array([1.0, np.nan, 3.0, 0.5, 2.0, -1.0])
-    first = es.pair_weights(f)
-    assert es.pair_weights(f.copy()) is first  # same values: the kept ranking
-    f[0] = 4.0  # changed in place
-    again = es.pair_weights(f)
-    assert again is not first and again.tobytes() == ranked_pair_weights(f)[0].tobytes()
-    assert same_values(np.array([np.nan, 1.0]), np.array([np.nan, 1.0]))
-    assert not same_values(np.array([np.nan, 1.0]), np.array([1.0, 1.0])) and not same_values(np.zeros(2), np.zeros(3))
 
 
 def test_the_candidate_builder_gives_the_candidates_bit_for_bit():

@@ -10,8 +10,7 @@ from evoseed.config import parse_config
 from evoseed.es import OpenAIES
 from evoseed.evaluation import Evaluator
 from evoseed.evaluation.schedule import PhaseChunks
-from evoseed.evaluation.wire import Report, own_message, place_reports
-from evoseed.reductions import mean_of
+from evoseed.evaluation.wire import Report, own_message, place_reports, run_means
 from evoseed.parallel import SerialCommunicator
 from evoseed.task import Task
 
@@ -199,16 +198,16 @@ def test_every_ranks_report_is_placed_where_its_items_belong():
 
 
 @pytest.mark.parametrize("episodes", [1, 7, 8, 10, 100, 129, 500, 1000, 5010])
-def test_the_compiled_means_are_numpys_bit_for_bit(episodes):
-    """A phase's mean returns formed in the compiled placing pass (numpy's pairwise summation order, then the
-    division by the count): ``ndarray.mean`` exactly, for runs on either side of the pairwise sum's blocks (8
-    and 128 values), values of many magnitudes, NaN, infinities, all -0.0."""
+def test_the_run_means_are_the_slices_means_bit_for_bit(episodes):
+    """A phase's mean returns, formed a stretch of equal runs at a time: each run's ``ndarray.mean`` exactly,
+    for runs on either side of the pairwise sum's blocks (8 and 128 values), values of many magnitudes,
+    NaN, infinities, all -0.0, and a last run of another length (the test's episodes)."""
     rng = np.random.default_rng(episodes)
     for rows in (1, 3, 501):
-        values = rng.normal(0, 1e3, rows * episodes) * rng.choice([1e-9, 1.0, 1e9], rows * episodes)
+        values = rng.normal(0, 1e3, rows * episodes + 37) * rng.choice([1e-9, 1.0, 1e9], rows * episodes + 37)
         values[rng.random(values.size) < 0.002] = np.nan
         values[rng.random(values.size) < 0.002] = -np.inf
-        values[-episodes:] = -0.0
-        expected = values.reshape(rows, episodes).mean(axis=1)
-        got = np.array([mean_of(values, r * episodes, (r + 1) * episodes) for r in range(rows)])
-        assert got.tobytes() == expected.tobytes()
+        values[-episodes - 37:-37] = -0.0
+        edges = np.append(np.arange(0, rows * episodes + 1, episodes), values.size)
+        expected = np.array([values[a:b].mean() for a, b in zip(edges[:-1], edges[1:])])
+        assert run_means(values, edges).tobytes() == expected.tobytes()

@@ -18,9 +18,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-__all__ = ["adam_step", "es_step_compiled"]
+__all__ = ["adam_step", "es_step"]
 
 
 def adam_step(m: np.ndarray, v: np.ndarray, t: int, direction: np.ndarray, stepsize: float,
@@ -45,40 +44,12 @@ def adam_step(m: np.ndarray, v: np.ndarray, t: int, direction: np.ndarray, steps
     return delta, m, v
 
 
-@njit(cache=True)
-def _adam_pass(m, v, d, a, beta1, beta2, eps):
-    n = d.shape[0]
-    delta, m_new, v_new = np.empty(n), np.empty(n), np.empty(n)
-    for i in range(n):
-        mi = beta1 * m[i] + (1.0 - beta1) * d[i]
-        vi = beta2 * v[i] + (1.0 - beta2) * (d[i] * d[i])
-        m_new[i], v_new[i] = mi, vi
-        delta[i] = -a * mi / (math.sqrt(vi) + eps)
-    return delta, m_new, v_new
-
-
-def es_step_compiled(centroid: np.ndarray, m: np.ndarray, v: np.ndarray, t: int, noise_sum: np.ndarray, popsize: int,
-                     decay: float, stepsize: float, beta1: float = 0.9, beta2: float = 0.999, eps: float = 1e-8,
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """OpenAI-ES's whole step from the noise sum, in one compiled pass (the generation loop's fast path,
-    cold after the kernel: one call instead of a dozen): g = noise_sum / popsize, d = -g + decay * c
-    (``decay`` 0: d = -g), then :func:`adam_step`'s operations in its order; returns (new centroid, m, v).
-    The readable steps' doubles (tests/test_es.py)."""
-    if isinstance(t, bool) or int(t) != t or t < 1:
-        raise ValueError(f"t is the 1-based step number and must be an int >= 1, got {t!r}")
-    a = stepsize * math.sqrt(1.0 - beta2 ** int(t)) / (1.0 - beta1 ** int(t))
-    return _es_pass(centroid, m, v, np.ascontiguousarray(noise_sum, dtype=np.float64), float(popsize), float(decay),
-                    decay != 0.0, a, beta1, beta2, eps)
-
-
-@njit(cache=True)
-def _es_pass(c, m, v, noise_sum, popsize, decay, decays, a, beta1, beta2, eps):
-    n = c.shape[0]
-    d = np.empty(n)
-    for i in range(n):
-        d[i] = -(noise_sum[i] / popsize) + decay * c[i] if decays else -(noise_sum[i] / popsize)
-    delta, m_new, v_new = _adam_pass(m, v, d, a, beta1, beta2, eps)
-    c_new = np.empty(n)
-    for i in range(n):
-        c_new[i] = c[i] + delta[i]
-    return c_new, m_new, v_new
+def es_step(centroid: np.ndarray, m: np.ndarray, v: np.ndarray, t: int, noise_sum: np.ndarray, popsize: int,
+            decay: float, stepsize: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """OpenAI-ES's whole step from the noise sum: g = noise_sum / popsize, d = -g + decay * c (``decay`` 0:
+    d = -g), then :func:`adam_step`; returns (new centroid, m, v), new arrays."""
+    d = -(np.asarray(noise_sum, dtype=np.float64) / popsize)
+    if decay != 0.0:
+        d = d + decay * centroid
+    delta, m, v = adam_step(m, v, t, d, stepsize)
+    return centroid + delta, m, v

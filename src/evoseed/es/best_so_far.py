@@ -9,20 +9,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
 __all__ = ["BestSoFar", "checked_pair_ids"]
-
-
-@njit(cache=True)
-def _all_below(ids, upper) -> bool:
-    """Whether every id is in [0, upper): one compiled pass (``ids.min()`` and ``ids.max()`` are two numpy
-    calls through Python, tens of us cold after the kernel, before every chunk's candidates)."""
-    for b in ids:
-        if b < 0 or b >= upper:
-            return False
-    return True
 
 
 def checked_pair_ids(pair_ids: Iterable[int], pairs: int) -> np.ndarray:
@@ -32,7 +21,7 @@ def checked_pair_ids(pair_ids: Iterable[int], pairs: int) -> np.ndarray:
         ids = pair_ids
     else:
         ids = np.array([int(b) for b in pair_ids], dtype=np.int64)
-    if not _all_below(ids, pairs):
+    if ids.size and (ids.min() < 0 or ids.max() >= pairs):
         raise ValueError(f"pair ids must be in [0, {pairs}), got {ids[(ids < 0) | (ids >= pairs)][:5].tolist()}")
     return ids
 

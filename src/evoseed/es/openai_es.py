@@ -46,12 +46,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from evoseed.reductions import mean_of
 
-from .adam import es_step_compiled
+from .adam import es_step
 from .best_so_far import BestSoFar, checked_pair_ids
 from .noise import PerturbationSource
-from .shaping import ranked_pair_weights, same_values
+from .shaping import ranked_pair_weights
 
 __all__ = ["ESState", "OpenAIES", "INITIAL_BEST", "WEIGHT_DECAY"]
 
@@ -182,7 +181,6 @@ class OpenAIES(BestSoFar):
         self.state = ESState.initial(centroid)
         #: the run's perturbations (:class:`evoseed.es.noise.PerturbationSource`)
         self.noise = PerturbationSource(self.seed, self.nparams)
-        self._ranking = (np.zeros(0), None)  # the last fitness vector ranked and its ranking (:meth:`_ranked`)
 
     @property
     def popsize(self) -> int:
@@ -231,17 +229,6 @@ class OpenAIES(BestSoFar):
                              f"order [+eps_0, -eps_0, +eps_1, ...]), got shape {fitness_p.shape}")
         return fitness_p
 
-    def _ranked(self, fitness_p: np.ndarray) -> tuple:
-        """:func:`evoseed.es.shaping.ranked_pair_weights` of ``fitness_p``, computed once for the
-        generation's three callers (:meth:`generalisation_candidate`, :meth:`pair_weights`, :meth:`tell`,
-        about 20 us each, cold after the kernel): a pure function of the values, kept with a copy of
-        them and given again for equal values."""
-        seen, ranking = self._ranking
-        if not same_values(seen, fitness_p):  # (none kept yet: no values, never the same)
-            ranking = ranked_pair_weights(fitness_p)
-            self._ranking = (fitness_p.copy(), ranking)
-        return ranking
-
     def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float) -> np.ndarray:
         """What evorobotpy tests for generalisation this generation (call it before :meth:`tell`).
 
@@ -250,7 +237,7 @@ class OpenAIES(BestSoFar):
         the one with the *highest* index (evorobotpy's ``index[2B - 1]``). Returns a copy.
         """
         fitness_p = self._check_fitness(fitness)
-        top = int(self._ranked(fitness_p)[2])  # the top of the stable sort, NaN ranked worst
+        top = int(ranked_pair_weights(fitness_p)[2])  # the top of the stable sort, NaN ranked worst
         best = fitness_p[top] if math.isfinite(fitness_p[top]) else -math.inf  # math: no numpy call, cold after the kernel
         if centroid_fitness > best:
             return self.state.centroid.copy()
@@ -262,7 +249,7 @@ class OpenAIES(BestSoFar):
         What :meth:`tell` weighs the perturbations by; a caller that forms sum_b w_b eps_b itself
         (the ``reduce`` noise mode) passes it to :meth:`tell` as ``noise_sum``.
         """
-        return self._ranked(self._check_fitness(fitness))[0]
+        return ranked_pair_weights(self._check_fitness(fitness))[0]
 
     def tell(self, fitness: ArrayLike, centroid_fitness: float | None = None,
              noise_sum: np.ndarray | None = None) -> dict[str, Any]:
@@ -283,7 +270,7 @@ class OpenAIES(BestSoFar):
         """
         fitness_p = self._check_fitness(fitness)
         # the centred ranks' pair weights, NaN ranked worst; the top of the ranking; the first best sample
-        w_b, u_p, top, first_best, nan_count = self._ranked(fitness_p)
+        w_b, u_p, top, first_best, nan_count = ranked_pair_weights(fitness_p)
         state = self.state
         generation = state.generation + 1
         n, B = self.nparams, self.pairs
@@ -302,10 +289,10 @@ class OpenAIES(BestSoFar):
         if noise_sum is None:
             noise_sum = self.noise.weighted_sum(generation, np.arange(B), w_b)
         assert noise_sum.shape == (n,), noise_sum.shape
-        # g = noise_sum / 2B, d = -g (+ 0.005 c), Adam, c + delta in one compiled pass; the centroid is a new
+        # g = noise_sum / 2B, d = -g (+ 0.005 c), Adam, c + delta (adam.es_step); the centroid is a new
         # array: earlier copies of it stay valid
-        state.centroid, state.m, state.v = es_step_compiled(c_n, state.m, state.v, generation, noise_sum, 2 * B,
-                                                            WEIGHT_DECAY if self.wdecay else 0.0, self.stepsize)
+        state.centroid, state.m, state.v = es_step(c_n, state.m, state.v, generation, noise_sum, 2 * B,
+                                                   WEIGHT_DECAY if self.wdecay else 0.0, self.stepsize)
         state.generation = generation
 
         finite_p = fitness_p if nan_count == 0 else fitness_p[np.isfinite(fitness_p)]
@@ -316,5 +303,5 @@ class OpenAIES(BestSoFar):
             "nan_count": int(nan_count),
             "best_index": int(top),
             "best_sample_fitness": float(fitness_p[top]),
-            "mean_fitness": mean_of(finite_p, 0, finite_p.size) if finite_p.size else float("nan"),  # .mean(), compiled
+            "mean_fitness": float(finite_p.mean()) if finite_p.size else float("nan"),
         }

@@ -10,10 +10,9 @@ order: of equal fitnesses, the lower index gets the lower rank (a stable sort).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
-__all__ = ["centered_ranks", "pair_weights", "ranked_pair_weights", "same_values"]
+__all__ = ["centered_ranks", "pair_weights", "ranked_pair_weights"]
 
 
 def centered_ranks(fitness: ArrayLike) -> np.ndarray:
@@ -47,41 +46,17 @@ def pair_weights(u: ArrayLike) -> np.ndarray:
     return w_b
 
 
-@njit(cache=True)
-def ranked_pair_weights(fitness_p: np.ndarray):
-    """(w_b, u_p, top, first_best, nan_count) of a (2B,) fitness vector in one compiled call, every
-    non-finite value ranked worst (as -inf): ``pair_weights(centered_ranks(f))``, the centred ranks,
-    the last index of the stable ascending sort (of tied best values the highest index), the first
-    index of the best value, how many values are not finite. The generation loop's fast path;
-    tests/test_es.py holds it equal to the readable functions above."""
-    npop = fitness_p.shape[0]
-    ranked_p = np.empty(npop)
-    bad, first_best = 0, 0
-    for i in range(npop):
-        if np.isfinite(fitness_p[i]):
-            ranked_p[i] = fitness_p[i]
-        else:
-            ranked_p[i] = -np.inf
-            bad += 1
-        if ranked_p[i] > ranked_p[first_best]:
-            first_best = i
-    order_p = np.argsort(ranked_p, kind="mergesort")  # stable
+def ranked_pair_weights(fitness: ArrayLike) -> tuple[np.ndarray, np.ndarray, int, int, int]:
+    """(w_b, u_p, top, first_best, nan_count) of a (2B,) fitness vector, every non-finite value ranked
+    worst (as -inf): ``pair_weights(centered_ranks(f))``, the centred ranks, the last index of the stable
+    ascending sort (of tied best values the highest index), the first index of the best value, how many
+    values are not finite. What one generation's tell needs, from one sort."""
+    fitness_p = np.asarray(fitness, dtype=np.float64)
+    finite_p = np.isfinite(fitness_p)
+    ranked_p = np.where(finite_p, fitness_p, -np.inf)
+    npop = ranked_p.shape[0]
+    order_p = np.argsort(ranked_p, kind="stable")
     u_p = np.empty(npop)
-    for i in range(npop):
-        u_p[order_p[i]] = i / (npop - 1) - 0.5
-    w_b = np.empty(npop // 2)
-    for b in range(npop // 2):
-        w_b[b] = u_p[2 * b] - u_p[2 * b + 1]
-    return w_b, u_p, order_p[npop - 1], first_best, bad
-
-
-@njit(cache=True)
-def same_values(a: np.ndarray, b: np.ndarray) -> bool:
-    """Whether two float64 vectors hold the same values (NaN equal to NaN): what a pure function of
-    a fitness vector may be reused for."""
-    if a.shape != b.shape:
-        return False
-    for i in range(a.shape[0]):
-        if a[i] != b[i] and not (np.isnan(a[i]) and np.isnan(b[i])):
-            return False
-    return True
+    u_p[order_p] = np.arange(npop, dtype=np.float64) / (npop - 1) - 0.5
+    return (pair_weights(u_p), u_p, int(order_p[-1]), int(np.argmax(ranked_p)),
+            int(npop - np.count_nonzero(finite_p)))

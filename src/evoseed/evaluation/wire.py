@@ -9,7 +9,8 @@ As float64 values, in this order::
 
 Steps are integers below 2**53, exact in a float64. Every rank gathers every rank's message
 (one 8-byte Allgather of the sizes, then one Allgatherv) and decodes them all alike
-(:func:`place_reports`; tests/test_evaluate.py holds it to a loop over the reports).
+(:func:`place_reports`; tests/test_evaluate.py holds it to a loop over the reports), in numpy:
+a compiled pass saved under 2% of a run's wall time (issue 26).
 """
 
 from __future__ import annotations
@@ -17,9 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
-
-from evoseed.reductions import mean_of
 
 _HEAD, _TAIL = 3, 4
 #: where a message holds the rank's compute seconds (the next-to-last value)
@@ -44,42 +42,39 @@ class Report:
                               ).astype(np.float64)
 
 
-@njit(cache=True)
-def own_message(edges, done, split, returns, steps, flags, row_of, stats, stop):
-    """This rank's encoded :class:`Report` of a phase, straight from its
-    stream's results (item order): the chunks ``done`` (chunk j holds items edges[j] .. edges[j + 1] - 1)
-    in the order run, their items' returns and collecting items' statistics rows chunk after chunk,
-    their steps before item ``split`` and from it on, the stop flag; the compute seconds (the
-    next-to-last value) left 0 for the caller. tests/test_evaluate.py holds it to :meth:`Report.encode`."""
-    count, rows = 0, 0
-    for j in done:
-        for item in range(edges[j], edges[j + 1]):
-            count += 1
-            rows += flags[item]
-    k, width = done.shape[0], stats.shape[1]
-    message = np.empty(_HEAD + k + count + rows * width + _TAIL)
-    message[0], message[1], message[2] = k, count, rows * width
-    at, row_at = _HEAD + k, _HEAD + k + count
-    first_steps, later_steps = 0, 0
-    for c in range(k):
-        j = done[c]
-        message[_HEAD + c] = j
-        for item in range(edges[j], edges[j + 1]):
-            message[at] = returns[item]
-            at += 1
-            if item < split:
-                first_steps += steps[item]
-            else:
-                later_steps += steps[item]
-            if flags[item]:
-                for w in range(width):
-                    message[row_at + w] = stats[row_of[item], w]
-                row_at += width
-    message[row_at], message[row_at + 1], message[row_at + 2], message[row_at + 3] = first_steps, later_steps, 0.0, stop
-    return message
+def _items_of(lo: np.ndarray, hi: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """The items of chunks ``ids`` (chunk j holds items lo[j] .. hi[j] - 1), chunk after chunk."""
+    if ids.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    return np.concatenate([np.arange(lo[j], hi[j]) for j in ids.tolist()])
 
 
-@njit(cache=True)
+def own_message(edges, done, split, returns, steps, flags, row_of, stats, stop) -> np.ndarray:
+    """This rank's encoded :class:`Report` of a phase, straight from its stream's results (item order):
+    the chunks ``done`` of ``edges`` in the order run, their items' returns and collecting items'
+    statistics rows chunk after chunk, their steps before item ``split`` and from it on, the stop flag;
+    the compute seconds (the next-to-last value) left 0 for the caller."""
+    items = _items_of(edges[:-1], edges[1:], done)
+    before = items < split
+    rows = row_of[items[flags[items]]]
+    return Report(done, returns[items], int(steps[items[before]].sum()), 0.0, bool(stop),
+                  stats[rows].reshape(-1), int(steps[items[~before]].sum())).encode()
+
+
+def run_means(values: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """The mean of each run values[edges[g]:edges[g + 1]], ``ndarray.mean``'s bits: each stretch of runs of
+    one length as one ``reshape(-1, length).mean(axis=1)`` (numpy sums each row in the slice's own pairwise
+    order; tests/test_evaluate.py holds it to the slices' means)."""
+    lengths = np.diff(edges)
+    means = np.empty(lengths.size)
+    cuts = [0, *(np.flatnonzero(lengths[1:] != lengths[:-1]) + 1).tolist(), lengths.size]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        if a < b:
+            n = int(lengths[a])
+            means[a:b] = values[edges[a]:edges[b]].reshape(b - a, n).mean(axis=1)
+    return means
+
+
 def place_reports(gathered, sizes, chunk_lo, chunk_hi, chunk_base, flags, row_of, placed, placed_stats, per_rank,
                   group_edges, means):
     """Decode the concatenated messages of every rank (rank r's is ``sizes[r]`` values long) and put
@@ -89,34 +84,23 @@ def place_reports(gathered, sizes, chunk_lo, chunk_hi, chunk_base, flags, row_of
     ``per_rank[r]`` gets [steps, later steps, compute seconds, stop]; ``means[g]`` the mean return of
     items group_edges[g] .. group_edges[g + 1] - 1 (a candidate's episodes, the test's), as numpy's mean.
     Returns the sums of the steps and later steps over the ranks, whether any rank asked to stop and the
-    slowest rank's seconds. One compiled pass, whatever the rank count: each numpy call here would cost
-    10-70 us of cold Python on every rank after the kernel (docs/scaling.md)."""
+    slowest rank's seconds."""
     width = placed_stats.shape[1]
-    start, steps, later_steps, stop, slowest = 0, 0, 0, False, 0.0
-    for r in range(sizes.shape[0]):
-        k, m, s = int(gathered[start]), int(gathered[start + 1]), int(gathered[start + 2])
-        value = start + _HEAD + k  # the next return
-        row = value + m  # the next statistics value
-        for c in range(k):
-            j = chunk_base[r] + int(gathered[start + _HEAD + c])
-            for item in range(chunk_lo[j], chunk_hi[j]):
-                placed[item] = gathered[value]
-                value += 1
-                if flags[item]:
-                    for w in range(width):
-                        placed_stats[row_of[item], w] = gathered[row + w]
-                    row += width
-        tail = start + _HEAD + k + m + s
-        for i in range(_TAIL):
-            per_rank[r, i] = gathered[tail + i]
-        steps += int(gathered[tail])
-        later_steps += int(gathered[tail + 1])
-        slowest = max(slowest, gathered[tail + 2])
-        stop = stop or gathered[tail + 3] != 0.0
-        start += sizes[r]
-    for g in range(means.shape[0]):
-        means[g] = mean_of(placed, group_edges[g], group_edges[g + 1])
-    return steps, later_steps, stop, slowest
+    start, steps, later_steps = 0, 0, 0
+    for r, size in enumerate(sizes.tolist()):
+        k, m, s = (int(x) for x in gathered[start:start + _HEAD])
+        ids = chunk_base[r] + gathered[start + _HEAD:start + _HEAD + k].astype(np.int64)
+        items = _items_of(chunk_lo, chunk_hi, ids)
+        value = start + _HEAD + k
+        placed[items] = gathered[value:value + m]
+        if s:
+            placed_stats[row_of[items[flags[items]]]] = gathered[value + m:value + m + s].reshape(-1, width)
+        per_rank[r] = gathered[value + m + s:value + m + s + _TAIL]
+        steps += int(per_rank[r, 0])
+        later_steps += int(per_rank[r, 1])
+        start += size
+    means[:] = run_means(placed, group_edges)
+    return steps, later_steps, bool((per_rank[:, 3] != 0.0).any()), float(per_rank[:, 2].max(initial=0.0))
 
 
 def values_sent_per_rank(chunks_per_phase: list[int], items_per_phase: list[int], size: int) -> float:
