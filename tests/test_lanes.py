@@ -132,7 +132,7 @@ def test_items_fed_chunk_by_chunk_keep_the_lanes_running_and_give_the_same_items
             row_in_buffer = len(rows) - 1 - np.searchsorted(rows, genotype[lo:hi])
             stream.feed(lo, buffer, states, row_in_buffer, state[lo:hi], item_key=genotype[lo:hi])
             buffer[:] = np.nan  # the lanes hold their own copies of the weights
-            busy_between_feeds.append(int(stream.lane_ints[4][0]))
+            busy_between_feeds.append(int(stream.lanes.ints.busy[0]))
             lo = hi
         # episodes ran on across feeds (with one lane, a feed returns only once its lane is free: none)
         assert max(busy_between_feeds) == (0 if lanes == 1 else lanes - 1)

@@ -9,8 +9,9 @@ from pathlib import Path as _Path
 __version__ = "0.1.0"
 
 #: Modules with numba-compiled code; their sources key the compilation cache.
-_COMPILED_SOURCES = ("elementary.py", "envs/physics.py", "es/philox.py", "policies/networks.py", "policies/compiled.py",
-                     "policies/lanes.py", "rollouts/double_pole.py", "rollouts/lanes.py", "rollouts/gym.py")
+_COMPILED_SOURCES = ("elementary.py", "envs/physics.py", "envs/dpnv.py", "es/philox.py", "policies/networks.py",
+                     "policies/compiled.py", "policies/lanes.py", "rollouts/double_pole.py", "rollouts/dpnv.py",
+                     "rollouts/lanes.py", "rollouts/gym.py")
 
 
 def _point_numba_cache() -> None:

@@ -28,8 +28,8 @@ from evoseed.policies.codes import (ARCH_FULLY_RECURRENT, ARCH_LSTM, ARCH_RECURR
 # Layout of the network spec vector (S_OUTPUTS counts output units: nbins per action).
 (S_ARCH, S_INPUTS, S_HIDDENS, S_OUTPUTS, S_BIAS, S_AFUNCTION, S_OUT_TYPE, S_CLIP, S_NORMALIZE, S_NOISE,
  S_NBINS) = range(11)
-# Layout of the action constants vector.
-C_NOISE_RANGE, C_LOW, C_HIGH = range(3)
+# Layout of the action constants vector (``action_consts``: A_*; the physics constants are C_*, evoseed.envs.physics).
+A_NOISE_RANGE, A_LOW, A_HIGH = range(3)
 _CLIP = np.float32(CLIP_VALUE)
 
 
@@ -294,21 +294,21 @@ def n_actions(spec):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def action_output(spec, params, output, k, consts):
+def action_output(spec, params, output, k, action_consts):
     """Action k as evorobotpy's float32 action vector holds it (lib/evonet.cpp ``updateNet``): the
     activation of output k plus, with action noise, one N(0, 1) draw times ``action_noise_range``
     (mode 1) or exp(p_k) (mode 2, p_k evolved); with ``nbins > 1`` the value of action k's strongest bin
-    in [low, high] (``consts``, :func:`action_constants`), plus 0.01 times a draw with mode 1 only."""
+    in [low, high] (``action_consts``, :func:`action_constants`), plus 0.01 times a draw with mode 1 only."""
     B = spec[S_NBINS]
     if B > 1:
-        a = np.float32(_bin_value(_strongest_bin(output, k * B, B), B, consts[C_LOW], consts[C_HIGH]))
+        a = np.float32(_bin_value(_strongest_bin(output, k * B, B), B, action_consts[A_LOW], action_consts[A_HIGH]))
         if spec[S_NOISE] == NOISE_FIXED:
             a = np.float32(np.float64(a) + np.random.standard_normal() * BINS_NOISE)
         return np.float64(a)
     if spec[S_NOISE] == NOISE_NONE:
         return np.float64(np.float32(output[k]))
     if spec[S_NOISE] == NOISE_FIXED:
-        scale = consts[C_NOISE_RANGE]
+        scale = action_consts[A_NOISE_RANGE]
     else:
         scale = exp(params[params.shape[0] - spec[S_OUTPUTS] + k])
     return np.float64(np.float32(output[k] + np.random.standard_normal() * scale))

@@ -23,7 +23,7 @@ from evoseed.rollouts import Rollout
 
 
 @njit(cache=True, error_model="numpy")
-def _episode(constants, obs_index, obs_scale, spec, params, packed, norm, consts, start_state, max_steps, state, obs,
+def _episode(constants, obs_index, obs_scale, spec, params, packed, norm, action_consts, start_state, max_steps, state, obs,
              views, stats, collect):
     """One episode from ``start_state`` (6,); returns (return, steps). Buffers are the caller's.
 
@@ -39,7 +39,7 @@ def _episode(constants, obs_index, obs_scale, spec, params, packed, norm, consts
         physics.observe(state, obs_index, obs_scale, obs)
         if not policy_step(spec, params, packed, obs, views, norm, stats, collect):
             return np.nan, t
-        action = action_output(spec, params, views[4], 0, consts)  # no action noise on the double pole
+        action = action_output(spec, params, views[4], 0, action_consts)  # no action noise on the double pole
         physics.step_state(constants, action, state)
         t += 1
         if physics.failed(constants, state):
@@ -50,7 +50,7 @@ def _episode(constants, obs_index, obs_scale, spec, params, packed, norm, consts
 
 @njit(cache=True, error_model="numpy")
 def rollout_items(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_genotype, item_state,
-                  item_collect, max_steps, packed, norm, consts, returns_out, steps_out, stats_out):
+                  item_collect, max_steps, packed, norm, action_consts, returns_out, steps_out, stats_out):
     """Evaluate work items: item i runs genotype ``item_genotype[i]`` from state ``item_state[i]``;
     the observations of the items with ``item_collect`` go to the next row of ``stats_out``.
 
@@ -68,7 +68,7 @@ def rollout_items(constants, obs_index, obs_scale, spec, params_kn, states_s6, i
             pack_lstm(spec, params_kn[g], packed)
             packed_for = g
         collect = item_collect[i]
-        total, t = _episode(constants, obs_index, obs_scale, spec, params_kn[g], packed, norm, consts,
+        total, t = _episode(constants, obs_index, obs_scale, spec, params_kn[g], packed, norm, action_consts,
                             states_s6[item_state[i]], max_steps, state, obs, views, stats_out[row], collect)
         row += collect
         returns_out[i] = total

@@ -21,7 +21,7 @@ from evoseed.policies.compiled import (S_ARCH, action_constants, action_output, 
 
 
 @njit(cache=True, error_model="numpy")
-def run_trial(constants, spec, params, packed, norm, consts, start_state, max_steps, state, obs, views, stats,
+def run_trial(constants, spec, params, packed, norm, action_consts, start_state, max_steps, state, obs, views, stats,
               jiggle_ring):
     """One trial of one network from ``start_state`` for up to ``max_steps`` steps: (balanced, fitness).
 
@@ -37,7 +37,7 @@ def run_trial(constants, spec, params, packed, norm, consts, start_state, max_st
         physics.observe(state, physics.OBS_INDEX_NO_VELOCITIES, physics.OBS_SCALE_NO_VELOCITIES, obs)
         if not policy_step(spec, params, packed, obs, views, norm, stats, False):
             break
-        action = action_output(spec, params, views[4], 0, consts)
+        action = action_output(spec, params, views[4], 0, action_consts)
         physics.step_state(constants, action, state)
         if physics.failed(constants, state):
             break
@@ -53,20 +53,20 @@ def _trial_buffers(spec):
 
 
 @njit(cache=True, error_model="numpy")
-def run_trials(constants, spec, params_kn, starts_s6, max_steps, packed, norm, consts, balanced_ks, fitness_ks):
+def run_trials(constants, spec, params_kn, starts_s6, max_steps, packed, norm, action_consts, balanced_ks, fitness_ks):
     """Every genotype row k from every start row s: (balanced, fitness) into ``[k, s]`` of the outputs."""
     state, obs, views, stats, jiggle_ring = _trial_buffers(spec)
     for k in range(params_kn.shape[0]):
         if spec[S_ARCH] == ARCH_LSTM:
             pack_lstm(spec, params_kn[k], packed)
         for s in range(starts_s6.shape[0]):
-            balanced_ks[k, s], fitness_ks[k, s] = run_trial(constants, spec, params_kn[k], packed, norm, consts,
+            balanced_ks[k, s], fitness_ks[k, s] = run_trial(constants, spec, params_kn[k], packed, norm, action_consts,
                                                             starts_s6[s], max_steps, state, obs, views, stats,
                                                             jiggle_ring)
 
 
 @njit(cache=True, error_model="numpy")
-def run_trials_until(constants, spec, params_n, starts_s6, order, max_steps, max_failures, packed, norm, consts,
+def run_trials_until(constants, spec, params_n, starts_s6, order, max_steps, max_failures, packed, norm, action_consts,
                      balanced_s):
     """One genotype from the starts ``starts_s6[order[0]], starts_s6[order[1]], ...``, up to ``max_steps``
     steps each, until ``max_failures`` trials have failed (fallen before ``max_steps``) or the order is done.
@@ -83,7 +83,7 @@ def run_trials_until(constants, spec, params_n, starts_s6, order, max_steps, max
     run = 0
     while run < order.shape[0] and failures < max_failures:
         s = order[run]
-        balanced_s[s], _ = run_trial(constants, spec, params_n, packed, norm, consts, starts_s6[s], max_steps,
+        balanced_s[s], _ = run_trial(constants, spec, params_n, packed, norm, action_consts, starts_s6[s], max_steps,
                                      state, obs, views, stats, jiggle_ring)
         if balanced_s[s] < max_steps:
             failures += 1

@@ -127,8 +127,8 @@ class ActionMap:
 
 
 @njit(cache=True, error_model="numpy")
-def act(spec, params, packed, obs, work, norm, stats, collect, consts, discrete, bounds, action):
-    """One policy step on ``obs`` and the action it takes (with its action noise, if any; ``consts``:
+def act(spec, params, packed, obs, work, norm, stats, collect, action_consts, discrete, bounds, action):
+    """One policy step on ``obs`` and the action it takes (with its action noise, if any; ``action_consts``:
     :func:`evoseed.policies.compiled.action_constants`).
 
     ``work`` holds the network's state and scratch (:func:`evoseed.policies.compiled.work_size`;
@@ -143,7 +143,7 @@ def act(spec, params, packed, obs, work, norm, stats, collect, consts, discrete,
     best = 0
     best_value = 0.0
     for k in range(n_actions(spec)):
-        o = action_output(spec, params, output, k, consts)  # float32, as Network.act's outputs
+        o = action_output(spec, params, output, k, action_consts)  # float32, as Network.act's outputs
         if not math.isfinite(o):
             return BAD_OUTPUT
         if discrete:
@@ -203,7 +203,7 @@ class GymRollout(Rollout):
         step, spec, packed, work = self.env.step, self.spec, self.packed, self.work
         discrete, bounds, action, start = self.actions.discrete, self.actions.bounds, self.action_buffer, self.actions.start
         flatten, max_steps = self.actions.flatten, self.max_steps
-        norm, consts = normalization(self.network), action_constants(self.network)
+        norm, action_consts = normalization(self.network), action_constants(self.network)
         obs, _ = self.env.reset(seed=seed)
         work[:] = 0.0  # the network's state, as evorobotpy's resetNet
         if self.network.action_noise:
@@ -212,7 +212,7 @@ class GymRollout(Rollout):
         while t < max_steps:
             if flatten or type(obs) is not np.ndarray:
                 obs = np.asarray(obs).reshape(-1)
-            code = act(spec, params_n, packed, obs, work, norm, stats, collect, consts, discrete, bounds, action)
+            code = act(spec, params_n, packed, obs, work, norm, stats, collect, action_consts, discrete, bounds, action)
             if code < 0:
                 return math.nan, t
             obs, reward, terminated, truncated, _ = step(start + code if discrete else action.copy())

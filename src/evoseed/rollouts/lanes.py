@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import literally, njit
@@ -34,41 +35,99 @@ LANES = 64
 _compile = njit(cache=True, error_model="numpy")
 
 
+class LaneTask(NamedTuple):
+    """What every episode of a stream shares: the physics constants, the observed rows of the state and
+    their scales, the network spec, the step limit, the normalisation (mean, std) rows."""
+    constants: np.ndarray
+    obs_index: np.ndarray
+    obs_scale: np.ndarray
+    spec: np.ndarray
+    max_steps: int
+    norm: tuple
+
+
+class Feed(NamedTuple):
+    """The items of one feed: item i is item ``item_id[i]`` of the phase, genotype row ``item_genotype[i]``
+    of ``params_kn`` (``item_key[i]`` names that genotype across feeds), start state row ``item_state[i]``
+    of ``states_s6``, statistics row ``item_row[i]`` (-1: none)."""
+    params_kn: np.ndarray
+    states_s6: np.ndarray
+    item_id: np.ndarray
+    item_key: np.ndarray
+    item_genotype: np.ndarray
+    item_state: np.ndarray
+    item_row: np.ndarray
+
+
+class LaneBuffers(NamedTuple):
+    """The lanes' float buffers, one column a lane: weights (p, L), positions (6, L), observations (I, L)
+    float32, force (L,), the network's gate sums and accumulator (:func:`new_lane_buffers`)."""
+    weights: np.ndarray
+    positions: np.ndarray
+    observations: np.ndarray
+    force: np.ndarray
+    z: np.ndarray
+    acc: np.ndarray
+
+
+class LaneInts(NamedTuple):
+    """Each lane's item, genotype key, statistics row and steps so far; ``busy`` (1,): lanes 0 .. busy - 1
+    run an episode."""
+    item: np.ndarray
+    key: np.ndarray
+    row: np.ndarray
+    steps: np.ndarray
+    busy: np.ndarray
+
+
+class Lanes(NamedTuple):
+    """A stream's lanes: their buffers, network state (:func:`new_lane_buffers`) and integers."""
+    buffers: LaneBuffers
+    net_state: tuple
+    ints: LaneInts
+
+
+class Results(NamedTuple):
+    """A phase's returns and steps (item order) and statistics rows."""
+    returns: np.ndarray
+    steps: np.ndarray
+    stats: np.ndarray
+
+
 @_compile
-def _load(lane, item, params_kn, states_s6, item_id, item_key, item_genotype, item_state, item_row, buffers, net_state,
-          lane_ints):
+def _load(lane, item, feed, lanes):
     """Start item ``item`` of this feed in lane ``lane``: its genotype's weights (unless that genotype,
     by key, is already there), start state, a zeroed network."""
-    weights, positions = buffers[0], buffers[1]
-    lane_item, lane_key, lane_row, lane_steps = lane_ints[0], lane_ints[1], lane_ints[2], lane_ints[3]
-    key = item_key[item]
-    if lane_key[lane] != key:
-        g = item_genotype[item]
+    weights, positions, params_kn, lane_ints = lanes.buffers.weights, lanes.buffers.positions, feed.params_kn, lanes.ints
+    key = feed.item_key[item]
+    if lane_ints.key[lane] != key:
+        g = feed.item_genotype[item]
         for p in range(params_kn.shape[1]):
             weights[p, lane] = params_kn[g, p]
-        lane_key[lane] = key
+        lane_ints.key[lane] = key
     for i in range(6):
-        positions[i, lane] = states_s6[item_state[item], i]
-    reset_lane(net_state, lane)
-    lane_item[lane] = item_id[item]
-    lane_row[lane] = item_row[item]
-    lane_steps[lane] = 0
+        positions[i, lane] = feed.states_s6[feed.item_state[item], i]
+    reset_lane(lanes.net_state, lane)
+    lane_ints.item[lane] = feed.item_id[item]
+    lane_ints.row[lane] = feed.item_row[item]
+    lane_ints.steps[lane] = 0
 
 
 @_compile
-def _move(source, target, buffers, net_state, lane_ints):
+def _move(source, target, lanes):
     """Lane ``source``'s episode, mid-way, into lane ``target``."""
-    weights, positions = buffers[0], buffers[1]
-    lane_key = lane_ints[1]
+    weights, positions, lane_ints = lanes.buffers.weights, lanes.buffers.positions, lanes.ints
+    lane_key = lane_ints.key
     if lane_key[target] != lane_key[source]:
         for p in range(weights.shape[0]):
             weights[p, target] = weights[p, source]
         lane_key[target] = lane_key[source]
     for i in range(6):
         positions[i, target] = positions[i, source]
-    move_lane(net_state, source, target)
-    for k in (0, 2, 3):  # item, statistics row, steps
-        lane_ints[k][target] = lane_ints[k][source]
+    move_lane(lanes.net_state, source, target)
+    lane_ints.item[target] = lane_ints.item[source]
+    lane_ints.row[target] = lane_ints.row[source]
+    lane_ints.steps[target] = lane_ints.steps[source]
 
 
 @_compile
@@ -84,59 +143,54 @@ def advance_lanes(constants, force, positions, lanes):
 
 
 @_compile
-def _next(lane, busy, next_item, params_kn, states_s6, item_id, item_key, item_genotype, item_state, item_row, buffers,
-          net_state, lane_ints):
+def _next(lane, busy, next_item, feed, lanes):
     """Lane ``lane``'s episode has ended: load the feed's next item into it, or, with none left, move
     the last busy lane into it. Returns (busy lanes, next item)."""
-    if next_item < item_id.shape[0]:
-        _load(lane, next_item, params_kn, states_s6, item_id, item_key, item_genotype, item_state, item_row, buffers,
-              net_state, lane_ints)
+    if next_item < feed.item_id.shape[0]:
+        _load(lane, next_item, feed, lanes)
         return busy, next_item + 1
     last = busy - 1
     if lane != last:
-        _move(last, lane, buffers, net_state, lane_ints)
+        _move(last, lane, lanes)
     return last, next_item
 
 
 @_compile
-def stream_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_id, item_key, item_genotype,
-                 item_state, item_row, max_steps, norm, drain, buffers, net_state, lane_ints, returns_out, steps_out,
-                 stats_out, inputs, hiddens, outputs):
+def stream_lanes(task, feed, drain, lanes, results, inputs, hiddens, outputs):
     """Feed items to lanes that keep their episodes between calls, and step them.
 
-    Item i of this feed is item ``item_id[i]`` of the phase: genotype row ``item_genotype[i]`` of
-    ``params_kn`` (``item_key[i]`` names that genotype across feeds, so a lane that holds it keeps its
-    weights), start state row ``item_state[i]``, statistics row ``item_row[i]`` of ``stats_out`` (-1:
-    none). Results go to ``returns_out`` and ``steps_out`` at the phase's item index, as
+    ``task`` (:class:`LaneTask`) is what the episodes share, ``feed`` (:class:`Feed`) this call's items: a lane
+    that holds an item's genotype (by key) keeps its weights. Results (:class:`Results`) go to the returns and
+    steps at the phase's item index, as
     :func:`evoseed.rollouts.double_pole.rollout_items` writes them. The items go into free lanes,
     then the lanes step; a lane whose episode ends takes the next item. Once every item of the feed
     is in a lane, the call returns as soon as a lane is free (``drain`` false: the caller feeds the
     next chunk, so lanes never wait for a whole chunk to end), or runs every busy lane to its end
-    (``drain`` true). ``buffers`` = (weights, positions, observations, force, gate sums, accumulator),
-    ``net_state`` the lanes' network state, ``lane_ints`` = (item, genotype key, statistics row, steps,
-    busy count (1,)); ``inputs``, ``hiddens``, ``outputs``: the spec's unit counts, compile-time
-    constants (:func:`evoseed.policies.lanes.policy_step_lanes`). Returns how many items it loaded
-    (always all of the feed's)."""
+    (``drain`` true). ``lanes``: :class:`Lanes`; ``inputs``, ``hiddens``, ``outputs``: the spec's unit
+    counts, compile-time constants (:func:`evoseed.policies.lanes.policy_step_lanes`). Returns how many items
+    it loaded (always all of the feed's)."""
     I, H, O = literally(inputs), literally(hiddens), literally(outputs)
-    weights, positions, observations, force, z, acc = buffers
-    lane_item, lane_row, lane_steps = lane_ints[0], lane_ints[2], lane_ints[3]
-    lanes = weights.shape[1]
+    constants, obs_index, obs_scale, max_steps = task.constants, task.obs_index, task.obs_scale, task.max_steps
+    buffers, net_state, lane_ints = lanes.buffers, lanes.net_state, lanes.ints
+    weights, positions, observations, force = buffers.weights, buffers.positions, buffers.observations, buffers.force
+    lane_item, lane_row, lane_steps = lane_ints.item, lane_ints.row, lane_ints.steps
+    returns_out, steps_out, stats_out, item_id = results.returns, results.steps, results.stats, feed.item_id
+    width = weights.shape[1]
     items = item_id.shape[0]
     if max_steps <= 0:
         for i in range(items):
             returns_out[item_id[i]] = 0.0
             steps_out[item_id[i]] = 0
         return items
-    busy = lane_ints[4][0]  # lanes 0 .. busy - 1 run an episode
+    busy = lane_ints.busy[0]  # lanes 0 .. busy - 1 run an episode
     next_item = 0
-    while busy < lanes and next_item < items:
-        _load(busy, next_item, params_kn, states_s6, item_id, item_key, item_genotype, item_state, item_row, buffers,
-              net_state, lane_ints)
+    while busy < width and next_item < items:
+        _load(busy, next_item, feed, lanes)
         busy += 1
         next_item += 1
     force_scale = constants[C_FORCE_SCALE]
     action_offset = constants[C_ACTION_OFFSET]  # 0 but on DPNV's constants: a - 0 is a, bit for bit
-    while busy > 0 and (drain or busy == lanes):
+    while busy > 0 and (drain or busy == width):
         # observe; an episode whose observation is not finite ends here with return nan
         ended = True
         while ended and busy > 0:
@@ -153,14 +207,13 @@ def stream_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, it
                     ended = True
                     returns_out[lane_item[lane]] = np.nan
                     steps_out[lane_item[lane]] = lane_steps[lane]
-                    busy, next_item = _next(lane, busy, next_item, params_kn, states_s6, item_id, item_key,
-                                            item_genotype, item_state, item_row, buffers, net_state, lane_ints)
+                    busy, next_item = _next(lane, busy, next_item, feed, lanes)
         if busy == 0:
             break
         for lane in range(busy):
             if lane_row[lane] >= 0:
                 collect_observation(I, observations[:, lane], stats_out[lane_row[lane]])
-        policy_step_lanes(spec, weights, observations, norm, net_state, z, acc, busy, I, H, O)
+        policy_step_lanes(task.spec, weights, observations, task.norm, net_state, buffers.z, buffers.acc, busy, I, H, O)
         output = net_state[4]
         for l in range(busy):
             force[l] = (np.float64(np.float32(output[0, l])) - action_offset) * force_scale
@@ -172,9 +225,8 @@ def stream_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, it
             if fell or t >= max_steps:
                 returns_out[lane_item[lane]] = float(t - 1 if fell else t)
                 steps_out[lane_item[lane]] = t
-                busy, next_item = _next(lane, busy, next_item, params_kn, states_s6, item_id, item_key,
-                                        item_genotype, item_state, item_row, buffers, net_state, lane_ints)
-    lane_ints[4][0] = busy
+                busy, next_item = _next(lane, busy, next_item, feed, lanes)
+    lane_ints.busy[0] = busy
     return next_item
 
 
@@ -187,11 +239,11 @@ class LaneStream(ItemStream):
         self.kernel = kernel
         lanes, nparams = kernel.lanes, kernel.nparams
         net_state, z, acc = new_lane_buffers(kernel.spec, lanes)
-        self.buffers = (np.zeros((nparams, lanes)), np.zeros((6, lanes)),
-                        np.zeros((len(kernel.obs_index), lanes), dtype=np.float32), np.zeros(lanes), z, acc)
-        self.net_state = net_state
-        self.lane_ints = (np.zeros(lanes, np.int64), np.full(lanes, -1, np.int64), np.zeros(lanes, np.int64),
-                          np.zeros(lanes, np.int64), np.zeros(1, np.int64))
+        buffers = LaneBuffers(np.zeros((nparams, lanes)), np.zeros((6, lanes)),
+                                   np.zeros((len(kernel.obs_index), lanes), dtype=np.float32), np.zeros(lanes), z, acc)
+        ints = LaneInts(np.zeros(lanes, np.int64), np.full(lanes, -1, np.int64), np.zeros(lanes, np.int64),
+                        np.zeros(lanes, np.int64), np.zeros(1, np.int64))
+        self.lanes = Lanes(buffers, net_state, ints)
         spec = kernel.spec
         self._run = _rollout_for_shape(int(spec[S_INPUTS]), int(spec[S_HIDDENS]), int(spec[S_OUTPUTS]))
         super().__init__(kernel, items, item_collect)  # after the lanes' buffers: it restarts them
@@ -199,9 +251,9 @@ class LaneStream(ItemStream):
     def _call(self, lo, params_kn, states_s6, item_genotype, item_state, item_key, drain):
         k = self.kernel
         ids = np.arange(lo, lo + item_genotype.shape[0], dtype=np.int64)
-        loaded = self._run(k.constants, k.obs_index, k.obs_scale, k.spec, params_kn, states_s6, ids, item_key,
-                           item_genotype, item_state, self.rows[lo:lo + ids.size], k.max_steps, self._norm, drain,
-                           self.buffers, self.net_state, self.lane_ints, self.returns, self.steps, self.stats)
+        task = LaneTask(k.constants, k.obs_index, k.obs_scale, k.spec, k.max_steps, self._norm)
+        feed = Feed(params_kn, states_s6, ids, item_key, item_genotype, item_state, self.rows[lo:lo + ids.size])
+        loaded = self._run(task, feed, drain, self.lanes, Results(self.returns, self.steps, self.stats))
         assert loaded == ids.size, (loaded, ids.size)  # the caller may reuse params_kn at once
 
     def feed(self, lo, params_kn, conditions, item_genotype, item_condition, item_key=None):
@@ -212,8 +264,8 @@ class LaneStream(ItemStream):
 
     def restart(self, item_collect=None) -> None:
         super().restart(item_collect)
-        self.lane_ints[1].fill(-1)  # genotype keys are a phase's: every lane reloads its weights
-        self.lane_ints[4][0] = 0
+        self.lanes.ints.key.fill(-1)  # genotype keys are a phase's: every lane reloads its weights
+        self.lanes.ints.busy[0] = 0
         # normalize = 1: this generation's (mean, std), stacked again only when set_normalization has set new
         # arrays (those stacked are held, so that a new one is never taken for them)
         network, held = self.kernel.network, getattr(self, "_norm_of", (None, None))
@@ -266,11 +318,7 @@ def _rollout_for_shape(inputs: int, hiddens: int, outputs: int):
     as plain ints, numba would retry the call's typing with literals on every call."""
 
     @_compile
-    def rollout(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_id, item_key, item_genotype,
-                item_state, item_row, max_steps, norm, drain, buffers, net_state, lane_ints, returns_out, steps_out,
-                stats_out):
-        return stream_lanes(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_id, item_key,
-                            item_genotype, item_state, item_row, max_steps, norm, drain, buffers, net_state,
-                            lane_ints, returns_out, steps_out, stats_out, inputs, hiddens, outputs)
+    def rollout(task, feed, drain, lanes, results):
+        return stream_lanes(task, feed, drain, lanes, results, inputs, hiddens, outputs)
 
     return rollout
