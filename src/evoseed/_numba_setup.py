@@ -17,8 +17,9 @@ import sys
 from pathlib import Path
 
 #: Modules with numba-compiled code; their sources key the compilation cache.
-COMPILED_SOURCES = ("elementary.py", "envs/physics.py", "es/philox.py", "policies/networks.py", "policies/compiled.py",
-                    "policies/lanes.py", "rollouts/double_pole.py", "rollouts/lanes.py", "rollouts/gym.py")
+COMPILED_SOURCES = ("elementary.py", "envs/physics.py", "envs/dpnv.py", "es/philox.py", "policies/networks.py",
+                    "policies/compiled.py", "policies/lanes.py", "rollouts/double_pole.py", "rollouts/dpnv.py",
+                    "rollouts/lanes.py", "rollouts/gym.py")
 
 
 def cache_dir() -> str:

@@ -47,13 +47,11 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from evoseed.reductions import mean_of
-
 from . import philox
-from .adam import es_step_compiled
+from .adam import es_step
 from .best_so_far import checked_pair_ids
 from .noise import PerturbationSource
-from .shaping import ranked_pair_weights, same_values
+from .shaping import ranked_pair_weights
 from .strategy import INITIAL_BEST, RankShare, Strategy, StrategyState
 
 __all__ = ["ESState", "OpenAIES", "INITIAL_BEST", "NOISE_MODES", "WEIGHT_DECAY"]
@@ -144,7 +142,6 @@ class OpenAIES(Strategy):
         self.state = ESState.initial(centroid)
         #: the run's perturbations (:class:`evoseed.es.noise.PerturbationSource`)
         self.noise = PerturbationSource(self.seed, self.nparams)
-        self._ranking = (np.zeros(0), None)  # the last fitness vector ranked and its ranking (:meth:`_ranked`)
 
     @property
     def popsize(self) -> int:
@@ -193,17 +190,6 @@ class OpenAIES(Strategy):
                              f"order [+eps_0, -eps_0, +eps_1, ...]), got shape {fitness_p.shape}")
         return fitness_p
 
-    def _ranked(self, fitness_p: np.ndarray) -> tuple:
-        """:func:`evoseed.es.shaping.ranked_pair_weights` of ``fitness_p``, computed once for the
-        generation's three callers (:meth:`generalisation_candidate`, :meth:`pair_weights`, :meth:`tell`,
-        about 20 us each, cold after the kernel): a pure function of the values, kept with a copy of
-        them and given again for equal values."""
-        seen, ranking = self._ranking
-        if not same_values(seen, fitness_p):  # (none kept yet: no values, never the same)
-            ranking = ranked_pair_weights(fitness_p)
-            self._ranking = (fitness_p.copy(), ranking)
-        return ranking
-
     def generalisation_candidate(self, fitness: ArrayLike, centroid_fitness: float | None) -> np.ndarray:
         """What evorobotpy tests for generalisation this generation (as :meth:`tell` chooses it).
 
@@ -212,7 +198,7 @@ class OpenAIES(Strategy):
         the one with the *highest* index (evorobotpy's ``index[2B - 1]``). Returns a copy.
         """
         fitness_p = self._check_fitness(fitness)
-        return self._test_candidate(fitness_p, int(self._ranked(fitness_p)[2]), centroid_fitness)
+        return self._test_candidate(fitness_p, int(ranked_pair_weights(fitness_p)[2]), centroid_fitness)
 
     def _test_candidate(self, fitness_p: np.ndarray, top: int, centroid_fitness: float | None) -> np.ndarray:
         best = fitness_p[top] if math.isfinite(fitness_p[top]) else -math.inf  # NaN ranked worst
@@ -223,7 +209,7 @@ class OpenAIES(Strategy):
     def pair_weights(self, fitness: ArrayLike) -> np.ndarray:
         """w_b = u(+eps_b) - u(-eps_b) of the centred ranks u of ``fitness`` (NaN ranks worst): (B,),
         what :meth:`tell` weighs the perturbations by."""
-        return self._ranked(self._check_fitness(fitness))[0]
+        return ranked_pair_weights(self._check_fitness(fitness))[0]
 
     def tell(self, fitness: ArrayLike, centroid_fitness: float | None = None,
              share: RankShare | None = None) -> dict[str, Any]:
@@ -244,7 +230,7 @@ class OpenAIES(Strategy):
         """
         fitness_p = self._check_fitness(fitness)
         # the centred ranks' pair weights, NaN ranked worst; the top of the ranking; the first best sample
-        w_b, u_p, top, first_best, nan_count = self._ranked(fitness_p)
+        w_b, u_p, top, first_best, nan_count = ranked_pair_weights(fitness_p)
         test_candidate = self._test_candidate(fitness_p, int(top), centroid_fitness)
         state = self.state
         generation = state.generation + 1
@@ -259,10 +245,10 @@ class OpenAIES(Strategy):
             self.update_best(centroid_fitness, c_n)
 
         noise_sum = self._noise_sum(generation, w_b, share)
-        # g = noise_sum / 2B, d = -g (+ 0.005 c), Adam, c + delta in one compiled pass; the centroid is a new
+        # g = noise_sum / 2B, d = -g (+ 0.005 c), Adam, c + delta (adam.es_step); the centroid is a new
         # array: earlier copies of it stay valid
-        state.centroid, state.m, state.v = es_step_compiled(c_n, state.m, state.v, generation, noise_sum, 2 * self.pairs,
-                                                            WEIGHT_DECAY if self.wdecay else 0.0, self.stepsize)
+        state.centroid, state.m, state.v = es_step(c_n, state.m, state.v, generation, noise_sum, 2 * self.pairs,
+                                                   WEIGHT_DECAY if self.wdecay else 0.0, self.stepsize)
         state.generation = generation
 
         finite_p = fitness_p if nan_count == 0 else fitness_p[np.isfinite(fitness_p)]
@@ -274,7 +260,7 @@ class OpenAIES(Strategy):
             "nan_count": int(nan_count),
             "best_index": int(top),
             "best_sample_fitness": float(fitness_p[top]),
-            "mean_fitness": mean_of(finite_p, 0, finite_p.size) if finite_p.size else float("nan"),  # .mean(), compiled
+            "mean_fitness": float(finite_p.mean()) if finite_p.size else float("nan"),
         }
 
     def _noise_sum(self, generation: int, w_b: np.ndarray, share: RankShare | None) -> np.ndarray:
