@@ -9,8 +9,9 @@ four of configs/strategies/) to 3 x 10^6 steps; evorobotpy's normalised PyBullet
 normalize = 1) for 20 generations; and ``evoseed bench dpnv`` of OpenAI-ES and CMA-ES, 2 runs of 10,000 evaluations each (their
 evaluation counts, not their times). A run's digest is the sha256 of its statS, bestgS and centroidS files
 (S<seed>.fit and S<seed>.csv hold times). About 3 minutes on 2 cores, warm; ``--only NAME`` runs one.
-Record and check on machines of one kind: numpy's linear algebra (CMA-ES, xNES) rounds differently on AVX2 and
-AVX-512 CPUs (docs/dpnv.md), so their digests are a machine's, the others' are everyone's.
+numpy's linear algebra and vector maths (CMA-ES, xNES, sNES) round differently on different CPUs (AVX2 and
+AVX-512 ones, and two AVX2 kinds seen here; docs/dpnv.md), so those runs' records list a digest per machine kind
+seen (the code unchanged between them); the others' digests are everyone's.
 """
 
 from __future__ import annotations
@@ -79,7 +80,9 @@ def main() -> int:
         with tempfile.TemporaryDirectory() as work:
             digest = digest_training(job_args, Path(work)) if kind == "train" else digest_dpnv(job_args)
         digests[name] = digest
-        verdict = "" if not args.check else ("  same" if expected.get(name) == digest else "  DIFFERS")
+        known = expected.get(name, [])
+        known = [known] if isinstance(known, str) else known  # a run's digest, or its digests on each machine kind
+        verdict = "" if not args.check else ("  same" if digest in known else "  DIFFERS")
         if verdict.strip() == "DIFFERS":
             differ.append(name)
         print(f"{name:28s} {digest}{verdict}", flush=True)
