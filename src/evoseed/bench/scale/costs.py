@@ -230,6 +230,29 @@ MEASURED_LAYOUTS = tuple((p, min(p, 64)) for p in (1, 2, 4, 8, 16, 32, 64, 128, 
     (p, 32) for p in (64, 128, 256, 512, 1024))
 
 
+def _phase_rows(calls, chunks, node: int, phase: int, begin, end, layout, sizes) -> tuple[list, list]:
+    """A timed phase's rows: one per chunk (:data:`CHUNK_COLUMNS`) and its after-chunks part
+    (:data:`TAIL_COLUMNS`), from the task's timed ``calls`` and the phase's (cpu, wall) ``begin`` and ``end``;
+    ``layout`` = (generation, ranks, per_node), ``sizes`` = (episodes, pairs, lanes). The folded phase's
+    chunks are the other two's items again, cut otherwise (a chunk across the boundary is two calls): only its
+    first chunk (its set-up) and after-chunks part are kept."""
+    generation, ranks, per_node = layout
+    E, B, lanes = sizes
+    edges = chunks.edges[node]
+    prev_c, prev_w = begin
+    rows = []
+    for j, (c0, c1, w0, w1, steps) in enumerate(calls if phase != FOLDED else calls[:1]):
+        lo, hi = int(edges[j]), int(edges[j + 1])
+        built = pairs_built(lo, hi, E, B) if phase != 1 else 0
+        rows.append([generation, ranks, per_node, node, phase, j, lo, hi, int(steps.sum()),
+                     lane_iterations(steps, lanes), built, c1 - c0, c0 - prev_c, w1 - w0, w0 - prev_w])
+        prev_c, prev_w = c1, w1
+    if phase == FOLDED and calls:
+        prev_c, prev_w = calls[-1][1], calls[-1][3]
+    tail = [generation, ranks, per_node, node, phase, chunks.count(node), end[0] - prev_c, end[1] - prev_w]
+    return rows, tail
+
+
 def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_LAYOUTS, repeats: int = 3,
             config_path: str | None = None, out=None) -> dict:
     """Measure ``generations`` generations after the checkpoint in ``run_dir``: every chunk of every
@@ -357,27 +380,15 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                             cold["wall"].append(time.perf_counter() - w0)
                             cold["noise"].append(noise_cpu)
                             cold["rest"].append(rest_cpu)
-                        edges = chunks.edges[node]
-                        prev_c, prev_w = begin
-                        # the folded phase's chunks are the other two's items again, cut otherwise (a chunk across
-                        # the boundary is two calls): only its first chunk (its set-up) and after-chunks part are kept
-                        calls = timed_task.calls if phase != FOLDED else timed_task.calls[:1]
-                        for j, (c0, c1, w0, w1, steps) in enumerate(calls):
-                            lo, hi = int(edges[j]), int(edges[j + 1])
-                            built = pairs_built(lo, hi, E, B) if phase != 1 else 0
-                            row = [generation, ranks, per_node, node, phase, j, lo, hi, int(steps.sum()),
-                                   lane_iterations(steps, lanes), built, c1 - c0, c0 - prev_c, w1 - w0, w0 - prev_w]
+                        rows, tail = _phase_rows(timed_task.calls, chunks, node, phase, begin, end,
+                                                 (generation, ranks, per_node), (E, B, lanes))
+                        for j, row in enumerate(rows):
                             key = (ranks, per_node, node, phase, j)
                             if key not in best or row[11] + row[12] < best[key][11] + best[key][12]:
                                 best[key] = row
-                            prev_c, prev_w = c1, w1
                         key = (ranks, per_node, node, phase)
-                        if phase == FOLDED and timed_task.calls:
-                            prev_c, prev_w = timed_task.calls[-1][1], timed_task.calls[-1][3]
-                        row = [generation, ranks, per_node, node, phase, chunks.count(node), end[0] - prev_c,
-                               end[1] - prev_w]
-                        if key not in tail_best or row[6] < tail_best[key][6]:
-                            tail_best[key] = row
+                        if key not in tail_best or tail[6] < tail_best[key][6]:
+                            tail_best[key] = tail
         chunk_rows += list(best.values())
         tails += list(tail_best.values())
         # the generation for real, through the step, on the run's state: the next generation starts from it

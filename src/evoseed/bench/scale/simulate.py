@@ -361,7 +361,7 @@ CHECKPOINT_EACH = 10
 
 def writes_checkpoint(generation: int, each: int = CHECKPOINT_EACH) -> bool:
     """Whether rank 0 writes a checkpoint in this generation's first phase: that of the generation before,
-    every ``each`` generations (``Evaluator.defer``)."""
+    every ``each`` generations (the generation step's ``before``)."""
     return generation > 1 and (generation - 1) % each == 0
 
 
