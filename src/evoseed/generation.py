@@ -50,6 +50,16 @@ class Normalisation:
         self.stats = ObservationStatistics(ninputs)
         self.norms: dict[str, np.ndarray] = {}
 
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """What a checkpoint keeps of it: the statistics, and each best's (mean, std)."""
+        return dict({f"norm_{k}": v.copy() for k, v in self.norms.items()}, obs_stats=self.stats.to_array())
+
+    def restore(self, arrays: dict) -> None:
+        """As a checkpoint's arrays (:meth:`to_arrays`) describe it."""
+        if "obs_stats" in arrays:
+            self.stats = ObservationStatistics.from_array(arrays["obs_stats"])
+        self.norms = {k[len("norm_"):]: v.copy() for k, v in arrays.items() if k.startswith("norm_")}
+
     def apply(self) -> None:
         """This generation's normalisation, from the episodes of the ones before."""
         self.network.set_normalization(*self.stats.mean_std())

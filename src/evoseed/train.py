@@ -17,7 +17,7 @@ import numpy as np
 
 from evoseed.config import Config, load_config, override_budget, parse_config
 from evoseed.errors import EvoseedError, StopRequested
-from evoseed.es.registry import describe, make_strategy
+from evoseed.es.registry import describe, make_strategy, restore_strategy
 from evoseed.evaluation import Evaluator
 from evoseed.faults import FaultInjection
 from evoseed.generation import GenerationStep, Normalisation
@@ -25,7 +25,6 @@ from evoseed.io.lock import RunLock
 from evoseed.io.run_folder import RunFolder
 from evoseed.memory import check_memory
 from evoseed.parallel.agreement import on_every_rank
-from evoseed.policies.normalization import ObservationStatistics
 from evoseed.record import GenerationRecord, LogArray, steps_per_second
 from evoseed.signals import FORWARDED, StopRequest
 from evoseed.task import Task
@@ -63,7 +62,7 @@ class Run:
         self.max_steps = config.adapt.maxsteps_total
         self.max_generations = max_generations
         self.evaluator = Evaluator(task, seed, comm)
-        self._new_strategy()
+        self._use(make_strategy(config.adapt, task.initial_params(seed), seed))
         self.records: list[GenerationRecord] = []
         self.log = LogArray()  # the records as the checkpoint's array
         self.fault = FaultInjection.from_environment()
@@ -71,9 +70,9 @@ class Run:
         self.stop = stop or StopRequest()
         self.elapsed_before = 0.0  # seconds of earlier sessions of this run (resume)
 
-    def _new_strategy(self, saved_noise_mode: str | None = None) -> None:
-        self.es = make_strategy(self.config.adapt, self.task.initial_params(self.seed), self.seed, saved_noise_mode)
-        self.step = GenerationStep(self.es, self.evaluator, self.comm, self.config.adapt.checksumeach, self.max_steps,
+    def _use(self, strategy) -> None:
+        self.es = strategy
+        self.step = GenerationStep(strategy, self.evaluator, self.comm, self.config.adapt.checksumeach, self.max_steps,
                                    self.max_generations)
 
     @property
@@ -88,10 +87,7 @@ class Run:
     def _checkpoint_of_now(self, runtime: float, finished: bool = False):
         """A function that writes the checkpoint of the run as it stands now, whenever it is called: the
         state copied (the log's rows up to now never change)."""
-        extra = {}
-        if self.normalisation is not None:
-            extra = {f"norm_{k}": v.copy() for k, v in self.normalisation.norms.items()}
-            extra["obs_stats"] = self.normalisation.stats.to_array()
+        extra = {} if self.normalisation is None else self.normalisation.to_arrays()
         state = self.es.state.copy()
         log, noise_mode = self.log.rows, self.es.noise_mode
         return lambda: self.folder.write_checkpoint(self.seed, state, log, self.config, runtime, finished, noise_mode,
@@ -99,15 +95,12 @@ class Run:
 
     def restore(self, meta: dict, arrays: dict) -> None:
         """Continue from a checkpoint: the state, the statistics and the records exactly as they were."""
-        self._new_strategy(meta.get("noise_mode"))
-        self.es.state = type(self.es.state).from_arrays(meta, arrays)
+        self._use(restore_strategy(self.config.adapt, self.task.initial_params(self.seed), self.seed, meta, arrays))
         self.records = [GenerationRecord.from_log_row(row) for row in arrays["log"]]
         self.log = LogArray(arrays["log"])
         self.elapsed_before = float(meta.get("runtime", 0.0))
         if self.normalisation is not None:
-            if "obs_stats" in arrays:
-                self.normalisation.stats = ObservationStatistics.from_array(arrays["obs_stats"])
-            self.normalisation.norms = {k[len("norm_"):]: v.copy() for k, v in arrays.items() if k.startswith("norm_")}
+            self.normalisation.restore(arrays)
 
     def current_norm(self) -> np.ndarray | None:
         """[mean, std] the network normalises with now (``normalize = 1``; None otherwise)."""

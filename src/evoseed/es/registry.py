@@ -24,7 +24,7 @@ from .snes import SNES
 from .sss import SSS
 from .xnes import XNES
 
-__all__ = ["make_strategy", "describe", "candidates_per_generation", "state_floats", "POPULATION_STRATEGIES",
+__all__ = ["make_strategy", "restore_strategy", "describe", "candidates_per_generation", "state_floats", "POPULATION_STRATEGIES",
            "STATE_MATRICES"]
 
 #: the strategies of a population of ``sampleSize`` candidates, by ``algo``
@@ -44,6 +44,14 @@ def make_strategy(adapt, x0: ArrayLike, seed: int, saved_noise_mode: str | None 
     if adapt.algo == "SSS":
         return SSS(x0, popsize=adapt.sample_size, seed=seed, noise_std=adapt.noise_std)
     return POPULATION_STRATEGIES[adapt.algo](x0, popsize=adapt.sample_size, seed=seed)
+
+
+def restore_strategy(adapt, x0: ArrayLike, seed: int, meta: dict, arrays: dict):
+    """The strategy of a checkpoint's (meta, arrays): built as :func:`make_strategy` builds it, with the
+    noise mode it ran with, its state as saved."""
+    strategy = make_strategy(adapt, x0, seed, meta.get("noise_mode"))
+    strategy.state = type(strategy.state).from_arrays(meta, arrays)
+    return strategy
 
 
 def describe(adapt) -> str:

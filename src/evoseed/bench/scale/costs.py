@@ -132,24 +132,23 @@ class _TimedTask(ChunkAtATime):
         return out
 
 
-def _checkpoint_cpu(run, repeats: int) -> float:
-    """CPU seconds of rank 0's checkpoint of ``run`` as it stands (its generation's records and state),
-    least of ``repeats``, written to a scratch folder (the measured run's own stays as it is)."""
+def _checkpoint_cpu(config, seed: int, strategy, arrays: dict, repeats: int) -> float:
+    """CPU seconds of rank 0's checkpoint of a run as its checkpoint's ``arrays`` and ``strategy`` hold it (its
+    generations' records, the state copied as the training copies it), least of ``repeats``, written to a scratch
+    folder (the measured run's own stays as it is)."""
     import tempfile
 
     from evoseed.io.run_folder import RunFolder
 
-    own = run.folder
+    extra = {k: v for k, v in arrays.items() if k == "obs_stats" or k.startswith("norm_")}
     seconds = []
     with tempfile.TemporaryDirectory() as scratch:
-        run.folder = RunFolder(scratch)
-        try:
-            for _ in range(repeats + 1):  # the first creates the file
-                c0 = time.process_time()
-                run.checkpoint(0.0)
-                seconds.append(time.process_time() - c0)
-        finally:
-            run.folder = own
+        folder = RunFolder(scratch)
+        for _ in range(repeats + 1):  # the first creates the file
+            c0 = time.process_time()
+            folder.write_checkpoint(seed, strategy.state.copy(), arrays["log"], config, 0.0, False,
+                                    strategy.noise_mode, extra)
+            seconds.append(time.process_time() - c0)
     return min(seconds[1:])
 
 
@@ -261,11 +260,11 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     from evoseed.es.strategy import RankShare
     from evoseed.evaluation import Evaluator
     from evoseed.evaluation.plan import centroid_starts
-    from evoseed.generation import GenerationStep
+    from evoseed.es.registry import restore_strategy
+    from evoseed.generation import GenerationStep, Normalisation
     from evoseed.io.run_folder import RunFolder
     from evoseed.parallel.base import SerialCommunicator
     from evoseed.task import Task
-    from evoseed.train import Run
 
     from evoseed.io.run_folder import MANIFEST
 
@@ -280,9 +279,10 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     loaded = folder.read_checkpoint(seed, config, task.nparams)
     if loaded is None:
         raise EvoseedError(f"--measure {run_dir}: no checkpointS{seed}.npz there")
-    run = Run(config, seed, folder, SerialCommunicator(), task, quiet=True)
-    run.restore(*loaded)
-    es = run.es
+    meta, arrays = loaded
+    es = restore_strategy(config.adapt, task.initial_params(seed), seed, meta, arrays)
+    statistics = Normalisation(task.network, task.ninputs)
+    statistics.restore(arrays)
     timed_task = _TimedTask(task)
     lanes = int(getattr(task.rollout, "lanes", 1))
     B, E = es.pairs, config.policy.ntrials  # candidate pairs (a population strategy's lambda / 2)
@@ -301,7 +301,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
         comm = SerialCommunicator()
         step = GenerationStep(strategy or es, Evaluator(timed, seed, comm), comm, checksumeach, max_steps=0)
         if step.normalisation is not None:  # the run's statistics, as the training holds them
-            step.normalisation.stats = run.normalisation.stats
+            step.normalisation.stats = statistics.stats
         return step
 
     warm = node_step(task, [[0]])  # numba caches loaded outside the timings
@@ -406,7 +406,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
                 f"{int(test_steps[-1].sum())} test steps, update {1e3 * updates[-1][1]:.2f} ms CPU")
 
     feed_s, stream_s = stream_overheads(task, repeats)
-    checkpoint_s = _checkpoint_cpu(run, repeats)
+    checkpoint_s = _checkpoint_cpu(config, seed, es, arrays, repeats)
     chunk_a = np.array(chunk_rows, dtype=np.float64)
     return {
         "meta": {"version": COSTS_VERSION, "config": str(config.path), "environment": config.adapt.environment,

@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     from evoseed.io.run_folder import RunFolder
     from evoseed.parallel import get_communicator
     from evoseed.task import Task
-    from evoseed.train import Run
+    from evoseed.es.registry import restore_strategy
 
     parser = argparse.ArgumentParser(prog="mpiexec -n P python -m evoseed.bench.scale.realcheck")
     parser.add_argument("run_dir")
@@ -69,19 +69,19 @@ def main(argv: list[str] | None = None) -> int:
     manifest = folder.read_manifest()
     config = load_config(folder.saved_config_path(manifest))
     task = Task(config)
-    run = Run(config, args.seed, folder, comm, task, quiet=True)
-    run.restore(*folder.read_checkpoint(args.seed, config, task.nparams))
+    strategy = restore_strategy(config.adapt, task.initial_params(args.seed), args.seed,
+                                *folder.read_checkpoint(args.seed, config, task.nparams))
     timed = _TimedItems(task)
     groups = comm.node_groups()
     node = next(k for k, g in enumerate(groups) if comm.rank in g)
     counter = _RecordingCounter(comm.work_counter())
     evaluator = Evaluator(timed, args.seed, comm, taker=ChunkTaker(counter, len(groups[node])))
-    step = GenerationStep(run.es, evaluator, comm, config.adapt.checksumeach, max_steps=0)  # no phase shared
+    step = GenerationStep(strategy, evaluator, comm, config.adapt.checksumeach, max_steps=0)  # no phase shared
     timed.mark = time.perf_counter()
     step.samples()  # warm-up (numba caches), not reported: a phase changes no state
     rows = []
     for _ in range(args.generations):
-        generation = run.es.state.generation + 1
+        generation = strategy.state.generation + 1
         for phase, kind in ((0, "samples"), (1, "test")):
             timed.calls.clear()
             counter.values.clear()
@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 test = step.test(info["test_candidate"])
                 seconds = test.rank_seconds
-            chunks = evaluator.chunks(kind, run.es.pairs)
+            chunks = evaluator.chunks(kind, strategy.pairs)
             n = chunks.count(node)
             mine = {"rank": comm.rank, "values": list(counter.values), "calls": list(timed.calls),
                     "seconds": float(seconds[comm.rank])}
