@@ -225,7 +225,7 @@ def test_bench_train_row_of_a_one_generation_run(tmp_path):
     columns = "generation,steps,seconds,idle_share,evaluate_s,wait_s,comm_s,noise_s,update_s"
     (tmp_path / "S1.csv").write_text(f"{columns}\n1,300,0.5,0.25,0.4,0.05,0.01,0.01,0.01\n")
     np.save(tmp_path / "statS1.npy", np.zeros(6))
-    cfg = SimpleNamespace(adapt=SimpleNamespace(pairs=3))
+    cfg = SimpleNamespace(adapt=SimpleNamespace(sample_size=3))
     row = _train_row(tmp_path, 1, 1, 2.0, 2, cfg, SimpleNamespace(nparams=79), 10.0)
     assert row["idle_share_thirds"] == [0.25, None, None] and row["idle_share"] == 0.25
     row.pop("_stats")

@@ -21,6 +21,7 @@ the node's other ranks take its share of chunks (docs/scaling.md section 4).
 
 from __future__ import annotations
 
+import copy
 import time
 from typing import Callable
 
@@ -95,8 +96,6 @@ class GenerationStep:
 
     def warm_up(self) -> float:
         """Load (or compile) what a generation calls, on copies: nothing of the run changes. Seconds."""
-        import copy
-
         started = time.perf_counter()
         scratch = copy.deepcopy(self.strategy)
         self.evaluator.warm_up(scratch.keyed_candidates())
