@@ -13,7 +13,7 @@ from evoseed.envs.double_pole import DoublePole
 from evoseed.envs.physics import CLASSIC, ERDPOLE
 from evoseed.policies.codes import LOGISTIC
 from evoseed.policies.compiled import network_spec, normalization
-from evoseed.policies.lanes import new_lane_buffers, policy_step_lanes
+from evoseed.policies.lanes import NetLanes, new_lane_buffers, policy_step_lanes
 from evoseed.policies import make_network, networks
 from evoseed.rollouts.double_pole import DoublePoleRollout
 from evoseed.rollouts.lanes import DoublePoleLanes
@@ -233,7 +233,7 @@ def test_lane_activations_give_the_reference_doubles_for_every_sum():
                     hidden_thl[t, :, l] = net.hidden
         assert min(seen) < -NEAR_LIMIT and max(seen) > NEAR_LIMIT and np.mean(np.abs(seen) < NEAR_LIMIT) > 0.2
         for t in range(steps):
-            policy_step_lanes(spec, weights, observations_tin[t], normalization(net), state, z, acc, lanes, net.ninputs,
-                              net.nhiddens, net.noutputs)
+            policy_step_lanes(spec, normalization(net), NetLanes(weights, observations_tin[t], state, z, acc), lanes,
+                              net.ninputs, net.nhiddens, net.noutputs)
             np.testing.assert_array_equal(state[4][0], expected_tl[t], err_msg=f"{kw} step {t}")
             np.testing.assert_array_equal(state[1], hidden_thl[t], err_msg=f"{kw} step {t}")

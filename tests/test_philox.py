@@ -45,8 +45,8 @@ def test_streams_are_independent_and_prefix_stable():
 def test_result_does_not_depend_on_buffer_size():
     reference = philox.normals((9, 9), 1, 50_000)
     out = np.empty(50_000)
-    philox.fill_normals(np.uint64(9), np.uint64(9), np.uint64(1), out, np.empty(8, dtype=np.uint64),
-                        philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
+    philox.fill_normals(np.array([9, 9], dtype=np.uint64), np.uint64(1), out, np.empty(8, dtype=np.uint64),
+                        philox.ZIGGURAT)
     np.testing.assert_array_equal(out, reference)
 
 

@@ -16,7 +16,7 @@ from numba import njit
 import evoseed  # noqa: F401  (numba's settings: cache folder, vector width)
 from evoseed.bench.rollout import reference_genotypes
 from evoseed.policies.compiled import normalization
-from evoseed.policies.lanes import new_lane_buffers, policy_step_lanes
+from evoseed.policies.lanes import NetLanes, new_lane_buffers, policy_step_lanes
 from evoseed.policies.networks import LSTM
 from evoseed.rollouts.lanes import DoublePoleLanes, advance_lanes
 
@@ -26,7 +26,7 @@ LANES, STEPS = 64, 20_000
 @njit(error_model="numpy")
 def _network_steps(spec, weights, observations, norm, state, z, acc, lanes, n):
     for _ in range(n):
-        policy_step_lanes(spec, weights, observations, norm, state, z, acc, lanes, 3, 10, 1)
+        policy_step_lanes(spec, norm, NetLanes(weights, observations, state, z, acc), lanes, 3, 10, 1)
 
 
 @njit(error_model="numpy")

@@ -15,6 +15,7 @@ which lets the compiled kernel take any variant (ErDpole, the classic short pole
 from __future__ import annotations
 
 from dataclasses import astuple, dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -137,13 +138,26 @@ def derivatives(constants, force, state, out):
     out[5] = a2
 
 
+class PoleState(NamedTuple):
+    """The six state variables as scalars (a state vector's entries 0 .. 5), what :func:`rk4_substep` takes
+    and returns."""
+    x: float
+    x_dot: float
+    theta1: float
+    theta1_dot: float
+    theta2: float
+    theta2_dot: float
+
+
 @njit(cache=True, error_model="numpy", inline="always")
-def rk4_substep(constants, force, tau, x, xd, t1, t1d, t2, t2d):
-    """One classic RK4 step of length tau on the six state variables; returns the new six.
+def rk4_substep(constants, force, tau, y):
+    """One classic RK4 step of length tau on the six state variables ``y`` (:class:`PoleState`); returns the
+    new six (a :class:`PoleState`).
 
     The position derivatives are the velocities, so only the accelerations are evaluated;
     stage sums are formed in evorobotpy's order: y + tau/6 * (k1 + k4 + 2 * (k3 + k2)).
     """
+    x, xd, t1, t1d, t2, t2d = y
     half = tau * 0.5
     sixth = tau / 6.0
     # k1
@@ -160,7 +174,7 @@ def rk4_substep(constants, force, tau, x, xd, t1, t1d, t2, t2d):
     y0, y1, y2, y3, y4, y5 = x + tau * k3v0, xd + tau * k3a, t1 + tau * k3v1, t1d + tau * k3b, t2 + tau * k3v2, t2d + tau * k3c
     k4a, k4b, k4c = accelerations(constants, cart_force(constants, force, y1), y2, y3, y4, y5)
     k4v0, k4v1, k4v2 = y1, y3, y5
-    return (
+    return PoleState(
         x + sixth * (xd + k4v0 + 2.0 * (k3v0 + k2v0)),
         xd + sixth * (k1a + k4a + 2.0 * (k3a + k2a)),
         t1 + sixth * (t1d + k4v1 + 2.0 * (k3v1 + k2v1)),
@@ -179,10 +193,10 @@ def step_state(constants, action, state):
     """
     force = (action - constants[C_ACTION_OFFSET]) * constants[C_FORCE_SCALE]
     tau = constants[C_TAU]
-    x, xd, t1, t1d, t2, t2d = state[0], state[1], state[2], state[3], state[4], state[5]
+    y = PoleState(state[0], state[1], state[2], state[3], state[4], state[5])
     for _ in range(int(constants[C_SUBSTEPS])):
-        x, xd, t1, t1d, t2, t2d = rk4_substep(constants, force, tau, x, xd, t1, t1d, t2, t2d)
-    state[0], state[1], state[2], state[3], state[4], state[5] = x, xd, t1, t1d, t2, t2d
+        y = rk4_substep(constants, force, tau, y)
+    state[0], state[1], state[2], state[3], state[4], state[5] = y
 
 
 @njit(cache=True, error_model="numpy", inline="always")

@@ -38,13 +38,14 @@ def _generation_key(seed: int, generation: int) -> tuple[int, int]:
 
 
 @lru_cache(maxsize=64)
-def _generation_keys(seed: int, generation: int) -> tuple[np.uint64, np.uint64]:
-    """:func:`_generation_key` as the compiled fills take it (made once: every chunk builds candidates)."""
-    return tuple(np.uint64(k) for k in _generation_key(seed, generation))
+def _generation_keys(seed: int, generation: int) -> np.ndarray:
+    """:func:`_generation_key` as the compiled fills take it, uint64 (2,) (made once: every chunk builds
+    candidates; shared, never written: writeable, so that it has the type of any other key array)."""
+    return np.array(_generation_key(seed, generation), dtype=np.uint64)
 
 
-#: the ziggurat tables the compiled normals read
-_ZIGGURAT = (philox.ZIG_K, philox.ZIG_W, philox.ZIG_F, philox.ZIG_R)
+#: the ziggurat tables the compiled normals read (:class:`evoseed.es.philox.Ziggurat`)
+_ZIGGURAT = philox.ZIGGURAT
 
 
 def perturbation(seed: int, generation: int, pair: int, nparams: int) -> np.ndarray:
@@ -74,15 +75,15 @@ class PerturbationSource:
     def pair(self, generation: int, pair: int) -> np.ndarray:
         key = _generation_keys(self.seed, generation)
         out = np.empty(self.nparams)
-        philox.fill_normals(key[0], key[1], np.uint64(pair), out, self._buffer, *_ZIGGURAT)
+        philox.fill_normals(key, np.uint64(pair), out, self._buffer, _ZIGGURAT)
         return out
 
     def weighted_sum(self, generation: int, pairs: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """sum_j weights[j] * eps_{pairs[j]}, accumulated element-wise in the order of ``pairs``."""
         key = _generation_keys(self.seed, generation)
         out = np.zeros(self.nparams)
-        philox.accumulate_weighted_normals(key[0], key[1], np.asarray(pairs, dtype=np.int64),
-                                           np.asarray(weights, dtype=np.float64), out, self._buffer, *_ZIGGURAT)
+        philox.accumulate_weighted_normals(key, np.asarray(pairs, dtype=np.int64), np.asarray(weights, dtype=np.float64),
+                                           out, self._buffer, _ZIGGURAT)
         return out
 
     def antithetic(self, generation: int, pairs: np.ndarray, centroid: np.ndarray, noise_std: float,
@@ -106,14 +107,14 @@ class PerturbationSource:
         for bit, with the key, the centroid and the constants made once: each call is one compiled call (the
         evaluator builds a chunk's candidates this way; the Python of :meth:`antithetic` costs some 20 us cold
         after the kernel, every chunk). ``pairs``: an int64 array; ``out``: C-contiguous float64, (2 len(pairs), n)."""
-        k0, k1 = _generation_keys(self.seed, generation)
+        key = _generation_keys(self.seed, generation)
         centroid, noise_std, buf = np.ascontiguousarray(centroid, dtype=np.float64), float(noise_std), self._buffer
-        zk, zw, zf, zr = _ZIGGURAT
+        zig = _ZIGGURAT
 
         def build(pairs: np.ndarray, out: np.ndarray) -> np.ndarray:
             if out.shape[0] != 2 * pairs.shape[0] or out.shape[1] != centroid.shape[0]:
                 raise ValueError(f"out must have shape {(2 * pairs.shape[0], centroid.shape[0])}, got {out.shape}")
-            if philox.fill_antithetic(k0, k1, pairs, pairs_below, centroid, noise_std, out, buf, zk, zw, zf, zr) >= 0:
+            if philox.fill_antithetic(key, pairs, pairs_below, centroid, noise_std, out, buf, zig) >= 0:
                 raise ValueError(f"pair ids must be in [0, {pairs_below}), got "
                                  f"{pairs[(pairs < 0) | (pairs >= pairs_below)][:5].tolist()}")
             return out
@@ -125,7 +126,6 @@ class PerturbationSource:
         sums from any split of the pairs add up to the same integers."""
         key = _generation_keys(self.seed, generation)
         out = np.zeros(self.nparams, dtype=np.int64)
-        philox.accumulate_quantized_normals(key[0], key[1], np.asarray(pairs, dtype=np.int64),
-                                            np.asarray(weights, dtype=np.float64), out, self._buffer,
-                                            float(2**philox.QUANTUM_BITS), *_ZIGGURAT)
+        philox.accumulate_quantized_normals(key, np.asarray(pairs, dtype=np.int64), np.asarray(weights, dtype=np.float64),
+                                            out, self._buffer, float(2**philox.QUANTUM_BITS), _ZIGGURAT)
         return out

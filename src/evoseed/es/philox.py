@@ -15,6 +15,7 @@ the perturbations (the ES gradient) while drawing, without storing them.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from llvmlite import ir
@@ -95,16 +96,29 @@ def _ziggurat_tables(layers: int = 256, r: float = 3.6541528853610088, v: float 
     return k, w, density, r
 
 
+class Ziggurat(NamedTuple):
+    """The ziggurat tables (:func:`_ziggurat_tables`): per layer i the magnitude bound ``k[i]`` below which
+    a draw is accepted at once, the width per magnitude unit ``w[i]``, the density at the edges ``f[i]``
+    (257 values); ``r``, where the tail starts."""
+    k: np.ndarray
+    w: np.ndarray
+    f: np.ndarray
+    r: float
+
+
 ZIG_K, ZIG_W, ZIG_F, ZIG_R = _ziggurat_tables()
+#: the tables as the compiled normals take them (one object: no per-call packing)
+ZIGGURAT = Ziggurat(ZIG_K, ZIG_W, ZIG_F, ZIG_R)
 _INV_2_53 = 1.0 / 9007199254740992.0
 
 
 @njit(cache=True)
-def _fill_blocks(buf, start, c0, c1, k0, k1):
-    """Write whole Philox blocks into buf[start:] after block counter (c0, c1).
+def _fill_blocks(buf, start, c0, c1, key):
+    """Write whole Philox blocks into buf[start:] after block counter (c0, c1), under ``key`` (k0, k1).
 
     Returns (end, c0, c1): buf[start:end] now holds the next words of the stream, in order.
     """
+    k0, k1 = key[0], key[1]
     one = np.uint64(1)
     zero = np.uint64(0)
     i = start
@@ -122,13 +136,15 @@ def _fill_blocks(buf, start, c0, c1, k0, k1):
 
 
 @njit(cache=True)
-def _normals_into(out, buf, k0, k1, c1, zk, zw, zf, zr, weight, accumulate):
-    """Standard normals of one stream into ``out`` (or ``out += weight * z`` if ``accumulate``).
+def _normals_into(out, buf, key, c1, zig, weight, accumulate):
+    """Standard normals of the stream of ``key`` (uint64 (2,): k0, k1) from counter (0, c1, 0, 0) into ``out``
+    (or ``out += weight * z`` if ``accumulate``); ``zig``: the :class:`Ziggurat` tables.
 
     Words come from ``buf`` (scratch, at least 8 words), read strictly in stream order: the result
     does not depend on the buffer's size, and n normals are the first n of any longer draw.
     """
-    end, c0, c1 = _fill_blocks(buf, 0, np.uint64(0), c1, k0, k1)
+    zk, zw, zf, zr = zig.k, zig.w, zig.f, zig.r
+    end, c0, c1 = _fill_blocks(buf, 0, np.uint64(0), c1, key)
     pos = 0
     for i in range(out.shape[0]):
         while True:
@@ -136,7 +152,7 @@ def _normals_into(out, buf, k0, k1, c1, zk, zw, zf, zr, weight, accumulate):
                 kept = end - pos
                 for j in range(kept):
                     buf[j] = buf[pos + j]
-                end, c0, c1 = _fill_blocks(buf, kept, c0, c1, k0, k1)
+                end, c0, c1 = _fill_blocks(buf, kept, c0, c1, key)
                 pos = 0
             r = buf[pos]
             pos += 1
@@ -175,27 +191,27 @@ def _buffer_words(n: int) -> int:
 
 
 @njit(cache=True)
-def fill_normals(k0, k1, c1, out, buf, zk, zw, zf, zr):
-    """``out`` <- standard normals of the stream of key (k0, k1) from counter (0, c1, 0, 0)."""
-    _normals_into(out, buf, k0, k1, c1, zk, zw, zf, zr, 1.0, False)
+def fill_normals(key, c1, out, buf, zig):
+    """``out`` <- standard normals of the stream of ``key`` (uint64 (2,): k0, k1) from counter (0, c1, 0, 0)."""
+    _normals_into(out, buf, key, c1, zig, 1.0, False)
 
 
 @njit(cache=True)
-def accumulate_weighted_normals(k0, k1, pairs, weights, out, buf, zk, zw, zf, zr):
+def accumulate_weighted_normals(key, pairs, weights, out, buf, zig):
     """out[i] += weights[j] * eps_{pairs[j]}[i], pair by pair in the order given, eps drawn on the fly.
 
     Pair b's stream starts at counter (0, b, 0, 0); the sums are formed element by element in pair
     order, exactly as ``out += w * eps`` pair after pair would.
     """
     for j in range(pairs.shape[0]):
-        _normals_into(out, buf, k0, k1, np.uint64(pairs[j]), zk, zw, zf, zr, weights[j], True)
+        _normals_into(out, buf, key, np.uint64(pairs[j]), zig, weights[j], True)
 
 
 def normals(key: tuple[int, int], counter: int, n: int) -> np.ndarray:
     """n standard normals of the stream of Philox key ``key`` from counter (0, counter, 0, 0)."""
     out = np.empty(n)
     buf = np.empty(_buffer_words(n), dtype=np.uint64)
-    fill_normals(np.uint64(key[0]), np.uint64(key[1]), np.uint64(counter), out, buf, ZIG_K, ZIG_W, ZIG_F, ZIG_R)
+    fill_normals(np.array(key, dtype=np.uint64), np.uint64(counter), out, buf, ZIGGURAT)
     return out
 
 
@@ -205,7 +221,7 @@ QUANTUM_BITS = 40
 
 
 @njit(cache=True)
-def accumulate_quantized_normals(k0, k1, pairs, weights, out_int, buf, scale, zk, zw, zf, zr):
+def accumulate_quantized_normals(key, pairs, weights, out_int, buf, scale, zig):
     """out_int[i] += round(weights[j] * eps_{pairs[j]}[i] * scale) for every listed pair.
 
     Integer sums are exact, so partial sums formed on different ranks add up to the same total in
@@ -214,14 +230,14 @@ def accumulate_quantized_normals(k0, k1, pairs, weights, out_int, buf, scale, zk
     n = out_int.shape[0]
     tmp = np.empty(n)
     for j in range(pairs.shape[0]):
-        _normals_into(tmp, buf, k0, k1, np.uint64(pairs[j]), zk, zw, zf, zr, 1.0, False)
+        _normals_into(tmp, buf, key, np.uint64(pairs[j]), zig, 1.0, False)
         w = weights[j]
         for i in range(n):
             out_int[i] += np.int64(math.floor(w * tmp[i] * scale + 0.5))
 
 
 @njit(cache=True)
-def fill_antithetic(k0, k1, pairs, pairs_below, centroid, noise_std, out_kn, buf, zk, zw, zf, zr):
+def fill_antithetic(key, pairs, pairs_below, centroid, noise_std, out_kn, buf, zig):
     """out_kn[2j] = c + sigma * eps_{pairs[j]}, out_kn[2j + 1] = c - sigma * eps_{pairs[j]}.
 
     The candidates of a rank's pairs in one compiled pass (the same operations, so the same
@@ -234,7 +250,7 @@ def fill_antithetic(k0, k1, pairs, pairs_below, centroid, noise_std, out_kn, buf
             return j
     for j in range(pairs.shape[0]):
         plus, minus = out_kn[2 * j], out_kn[2 * j + 1]
-        _normals_into(plus, buf, k0, k1, np.uint64(pairs[j]), zk, zw, zf, zr, 1.0, False)  # eps, for now
+        _normals_into(plus, buf, key, np.uint64(pairs[j]), zig, 1.0, False)  # eps, for now
         for i in range(centroid.shape[0]):
             step = noise_std * plus[i]
             plus[i] = centroid[i] + step

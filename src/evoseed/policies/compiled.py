@@ -16,6 +16,7 @@ re-packed sender-major (:func:`pack_lstm`) once per genotype.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -105,12 +106,32 @@ def buffers(spec, work):
     return work[0:a], work[a:b], work[b:c], work[c:d], work[d:e], work[e:f], work[f:f + max(4 * H, 1)]
 
 
+class Layer(NamedTuple):
+    """A layer of receivers: whether they have biases, the index of receiver 0's bias (receiver r's at
+    ``bias_row + r``), how many receivers, their activation (codes)."""
+    has_bias: int
+    bias_row: int
+    receivers: int
+    kind: int
+
+
+class Senders(NamedTuple):
+    """The units a layer's receivers sum over: their ``values`` (units first), how many (``count``), and
+    the index of receiver 0's first weight on them (receiver r's ``count`` weights start at ``row + r * count``)."""
+    values: np.ndarray
+    count: int
+    row: int
+
+
 @njit(cache=True, error_model="numpy", inline="always")
-def _layer(has_bias, p, bias_base, receivers, w_in, senders, nsenders, recurrent, w_rec, previous, nprevious,
-           kind, out):
-    """Receiver r = activation(bias + weights over ``senders`` + weights over ``previous`` if
-    ``recurrent``), each sum from the bias, sender by sender (evorobotpy's order)."""
-    for r in range(receivers):
+def _layer(p, layer, inputs, recurrent, recurrent_inputs, out):
+    """Receiver r = activation(bias + weights over ``inputs`` + weights over ``recurrent_inputs`` if
+    ``recurrent``), each sum from the bias, sender by sender (evorobotpy's order); ``layer``: :class:`Layer`,
+    ``inputs`` and ``recurrent_inputs``: :class:`Senders` (their weights in ``p``)."""
+    has_bias, bias_base, kind = layer.has_bias, layer.bias_row, layer.kind
+    senders, nsenders, w_in = inputs.values, inputs.count, inputs.row
+    previous, nprevious, w_rec = recurrent_inputs.values, recurrent_inputs.count, recurrent_inputs.row
+    for r in range(layer.receivers):
         z = p[bias_base + r] if has_bias else 0.0
         for j in range(nsenders):
             z += p[w_in + r * nsenders + j] * senders[j]
@@ -125,8 +146,8 @@ def _outputs(spec, p, pos, senders, nsenders, output, recurrent_outputs, out_pre
     """Output layer over ``senders`` (the hidden units, or the inputs of a feed-forward net without
     them), plus the previous outputs for Elman; the output biases follow the hidden ones, at index H."""
     H, O = spec[S_HIDDENS], spec[S_OUTPUTS]
-    _layer(spec[S_BIAS], p, H, O, pos, senders, nsenders, recurrent_outputs, pos + O * nsenders, out_prev, O,
-           spec[S_OUT_TYPE], output)
+    _layer(p, Layer(spec[S_BIAS], H, O, spec[S_OUT_TYPE]), Senders(senders, nsenders, pos), recurrent_outputs,
+           Senders(out_prev, O, pos + O * nsenders), output)
 
 
 @njit(cache=True, error_model="numpy")
@@ -147,8 +168,9 @@ def pack_lstm(spec, p, packed_sq):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _lstm_step(spec, p, packed_sq, x, hidden, cell, output, z, out_prev):
-    """LSTM update with the packed gate weights (see :func:`pack_lstm`)."""
+def _lstm_step(spec, p, packed_sq, views):
+    """LSTM update with the packed gate weights (see :func:`pack_lstm`); ``views``: the seven buffers."""
+    x, hidden, cell, _, output, out_prev, z = views
     I, H = spec[S_INPUTS], spec[S_HIDDENS]
     nq = 4 * H
     for q in range(nq):
@@ -195,7 +217,7 @@ def _feedforward_or_elman_step(spec, p, x, hidden, output, h_prev, out_prev):
     if elman:
         _keep_previous(H, O, hidden, output, h_prev, out_prev)
     w_hh = w_ih + H * I
-    _layer(has_bias, p, 0, H, w_ih, x, I, elman, w_hh, h_prev, H, spec[S_AFUNCTION], hidden)
+    _layer(p, Layer(has_bias, 0, H, spec[S_AFUNCTION]), Senders(x, I, w_ih), elman, Senders(h_prev, H, w_hh), hidden)
     _outputs(spec, p, w_hh + H * H if elman else w_hh, hidden, H, output, elman, out_prev)
 
 
@@ -255,7 +277,7 @@ def policy_step(spec, params, packed, obs, views, norm, stats, collect):
     if collect:
         collect_observation(spec[S_INPUTS], obs, stats)
     if spec[S_ARCH] == ARCH_LSTM:
-        _lstm_step(spec, params, packed, x, hidden, cell, output, z, out_prev)
+        _lstm_step(spec, params, packed, views)
     elif spec[S_ARCH] == ARCH_FULLY_RECURRENT:
         _fully_recurrent_step(spec, params, x, hidden, output, h_prev, out_prev)
     else:

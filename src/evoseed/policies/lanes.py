@@ -16,13 +16,16 @@ The weights are the flat genotype (docs/networks.md section 2) as a column, ``we
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import literally, njit
 
 from evoseed.elementary import NEAR_LIMIT, SMALL_LIMIT, exp_near, exp_small
 from evoseed.policies import networks
 from evoseed.policies.codes import ARCH_LSTM, ARCH_RECURRENT, CLIP_VALUE, LOGISTIC, TANH
-from evoseed.policies.compiled import S_ARCH, S_BIAS, S_AFUNCTION, S_CLIP, S_HIDDENS, S_INPUTS, S_NORMALIZE, S_OUT_TYPE, S_OUTPUTS
+from evoseed.policies.compiled import (S_AFUNCTION, S_ARCH, S_BIAS, S_CLIP, S_HIDDENS, S_INPUTS, S_NORMALIZE, S_OUT_TYPE,
+                                       S_OUTPUTS, Layer, Senders)
 
 _compile = njit(cache=True, error_model="numpy")
 _logistic = njit(cache=True, error_model="numpy", inline="always")(networks.logistic)
@@ -61,6 +64,17 @@ def _evo_tanh_small(z):
 
 
 _CLIP = np.float32(CLIP_VALUE)
+
+
+class NetLanes(NamedTuple):
+    """A network over lanes, one column a lane: the weights (p, L), the float32 observations (I, L), the
+    state (x, hidden, cell, h_prev, output, out_prev), the gate sums (4H, L) and the accumulator (L,)
+    (:func:`new_lane_buffers` makes the last three)."""
+    weights: np.ndarray
+    observations: np.ndarray
+    state: tuple
+    z: np.ndarray
+    acc: np.ndarray
 
 
 @_compile
@@ -103,14 +117,17 @@ def set_inputs(spec, observations, norm, x, lanes):
 
 
 @_inline
-def _sum_into(acc, has_bias, weights, bias_row, row, senders, nsenders, recurrent, row_previous, previous, nprevious,
-              lanes):
+def _sum_into(acc, has_bias, weights, bias_row, inputs, recurrent, recurrent_inputs, lanes):
     """acc[l] = (bias or 0) + weights[row + j, l] * senders[j, l] for j = 0 .. nsenders - 1, then, if
-    ``recurrent``, + weights[row_previous + j, l] * previous[j, l], in that order (the scalar loop's).
+    ``recurrent``, + weights[row_previous + j, l] * previous[j, l], in that order (the scalar loop's);
+    ``inputs`` = :class:`evoseed.policies.compiled.Senders` (senders, nsenders, row) of this receiver,
+    ``recurrent_inputs`` = (previous, nprevious, row_previous).
 
     The sender loops sit inside the lane loop: the callers pass the counts as compile-time constants
     (:func:`policy_step_lanes` takes the network's shape as literals), so LLVM unrolls them and
     vectorises over lanes with the sum in a register, one pass over the lanes per receiver."""
+    senders, nsenders, row = inputs.values, inputs.count, inputs.row
+    previous, nprevious, row_previous = recurrent_inputs.values, recurrent_inputs.count, recurrent_inputs.row
     for l in range(lanes):
         a = weights[bias_row, l] if has_bias else 0.0
         for j in range(nsenders):
@@ -143,23 +160,29 @@ def _activate(kind, acc, out, r, lanes):
 
 
 @_compile
-def _layer(has_bias, weights, bias_base, receivers, w_in, senders, nsenders, recurrent, w_rec, previous, nprevious,
-           kind, out, acc, lanes):
-    """Receiver r = activation(bias + weights over ``senders`` + weights over ``previous`` if
-    ``recurrent``), as :func:`evoseed.policies.compiled._layer`, for every lane."""
-    for r in range(receivers):
-        _sum_into(acc, has_bias, weights, bias_base + r, w_in + r * nsenders, senders, nsenders, recurrent,
-                  w_rec + r * nprevious, previous, nprevious, lanes)
+def _layer(weights, layer, inputs, recurrent, recurrent_inputs, out, acc, lanes):
+    """Receiver r = activation(bias + weights over ``inputs`` + weights over ``recurrent_inputs`` if
+    ``recurrent``), as :func:`evoseed.policies.compiled._layer` (the same :class:`~evoseed.policies.compiled.Layer`
+    and :class:`~evoseed.policies.compiled.Senders`), for every lane."""
+    has_bias, bias_base, kind = layer.has_bias, layer.bias_row, layer.kind
+    senders, nsenders, w_in = inputs.values, inputs.count, inputs.row
+    previous, nprevious, w_rec = recurrent_inputs.values, recurrent_inputs.count, recurrent_inputs.row
+    for r in range(layer.receivers):
+        _sum_into(acc, has_bias, weights, bias_base + r, Senders(senders, nsenders, w_in + r * nsenders), recurrent,
+                  Senders(previous, nprevious, w_rec + r * nprevious), lanes)
         _activate(kind, acc, out, r, lanes)
 
 
 @_compile
-def _lstm(spec, weights, x, hidden, cell, output, z, acc, lanes, I, H, O):
-    """The LSTM update: every gate sum over [inputs, previous hidden] from 0, then the cells."""
+def _lstm(spec, net, lanes, I, H, O):
+    """The LSTM update of :class:`NetLanes` ``net``: every gate sum over [inputs, previous hidden] from 0, then
+    the cells."""
+    weights, z, acc = net.weights, net.z, net.acc
+    x, hidden, cell, _, output, _ = net.state
     nbias, n = ((H + O) if spec[S_BIAS] else 0), I + H
     for q in range(4 * H):  # gate g = q // H of unit t = q % H, its I + H weights at nbias + (4 t + g) n
         base = nbias + (4 * (q % H) + q // H) * n
-        _sum_into(z[q], False, weights, 0, base, x, I, True, base + I, hidden, H, lanes)
+        _sum_into(z[q], False, weights, 0, Senders(x, I, base), True, Senders(hidden, H, base + I), lanes)
     for t in range(H):  # the gates in place of their sums, then the cell
         f, i, o, g = t, H + t, 2 * H + t, 3 * H + t
         far, small = False, True  # some lane needs exp's full range / every lane's arguments are small
@@ -196,28 +219,31 @@ def _lstm(spec, weights, x, hidden, cell, output, z, acc, lanes, I, H, O):
         else:
             for l in range(lanes):
                 hidden[t, l] = _evo_tanh(cell[t, l]) * z[o, l]
-    _layer(spec[S_BIAS], weights, H, O, nbias + H * 4 * n, hidden, H, False, 0, output, O, spec[S_OUT_TYPE], output,
-           acc, lanes)
+    _layer(weights, Layer(spec[S_BIAS], H, O, spec[S_OUT_TYPE]), Senders(hidden, H, nbias + H * 4 * n), False,
+           Senders(output, O, 0), output, acc, lanes)
 
 
 @_compile
-def policy_step_lanes(spec, weights, observations, norm, state, z, acc, lanes, inputs, hiddens, outputs):
-    """One network update in the first ``lanes`` lanes on their float32 ``observations`` (inputs,
-    lanes); the outputs are ``state[4]``. The caller has checked that the observations are finite.
+def policy_step_lanes(spec, norm, net, lanes, inputs, hiddens, outputs):
+    """One network update of :class:`NetLanes` ``net`` in the first ``lanes`` lanes on their float32
+    ``net.observations`` (inputs, lanes); the outputs are ``net.state[4]``. The caller has checked that the
+    observations are finite.
 
     ``inputs``, ``hiddens``, ``outputs`` are the spec's unit counts, taken as compile-time constants:
     numba compiles this step once per network shape, with the sums' sender loops unrolled."""
     I, H, O = literally(inputs), literally(hiddens), literally(outputs)
-    x, hidden, cell, h_prev, output, out_prev = state
-    set_inputs(spec, observations, norm, x, lanes)
+    weights, acc = net.weights, net.acc
+    x, hidden, cell, h_prev, output, out_prev = net.state
+    set_inputs(spec, net.observations, norm, x, lanes)
     has_bias = spec[S_BIAS]
     if spec[S_ARCH] == ARCH_LSTM:
-        _lstm(spec, weights, x, hidden, cell, output, z, acc, lanes, I, H, O)
+        _lstm(spec, net, lanes, I, H, O)
         return
     w_ih = (H + O) if has_bias else 0
     elman = spec[S_ARCH] == ARCH_RECURRENT
     if H == 0:  # feed-forward, inputs straight to outputs
-        _layer(has_bias, weights, 0, O, w_ih, x, I, False, 0, out_prev, O, spec[S_OUT_TYPE], output, acc, lanes)
+        _layer(weights, Layer(has_bias, 0, O, spec[S_OUT_TYPE]), Senders(x, I, w_ih), False, Senders(out_prev, O, 0),
+               output, acc, lanes)
         return
     if elman:  # the previous state, as the scalar step keeps it
         for j in range(H):
@@ -227,7 +253,8 @@ def policy_step_lanes(spec, weights, observations, norm, state, z, acc, lanes, i
             for l in range(lanes):
                 out_prev[j, l] = output[j, l]
     w_hh = w_ih + H * I
-    _layer(has_bias, weights, 0, H, w_ih, x, I, elman, w_hh, h_prev, H, spec[S_AFUNCTION], hidden, acc, lanes)
+    _layer(weights, Layer(has_bias, 0, H, spec[S_AFUNCTION]), Senders(x, I, w_ih), elman, Senders(h_prev, H, w_hh), hidden,
+           acc, lanes)
     w_ho = w_hh + H * H if elman else w_hh
-    _layer(has_bias, weights, H, O, w_ho, hidden, H, elman, w_ho + O * H, out_prev, O, spec[S_OUT_TYPE], output, acc,
-           lanes)
+    _layer(weights, Layer(has_bias, H, O, spec[S_OUT_TYPE]), Senders(hidden, H, w_ho), elman,
+           Senders(out_prev, O, w_ho + O * H), output, acc, lanes)

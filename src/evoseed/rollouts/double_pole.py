@@ -11,6 +11,8 @@ compiled once and cached on disk.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
@@ -22,14 +24,44 @@ from evoseed.policies.codes import ARCH_LSTM
 from evoseed.rollouts import Rollout
 
 
+class EpisodeTask(NamedTuple):
+    """What every episode of a call shares: the physics constants, the observed rows of the state and their
+    scales, the network spec, the normalisation (mean, std) rows, the action constants, the step limit."""
+    constants: np.ndarray
+    obs_index: np.ndarray
+    obs_scale: np.ndarray
+    spec: np.ndarray
+    norm: np.ndarray
+    action_consts: np.ndarray
+    max_steps: int
+
+
+class EpisodeBuffers(NamedTuple):
+    """An episode's scratch: the state (6,), the float32 observation, the network's seven buffers
+    (:func:`evoseed.policies.compiled.new_buffers`)."""
+    state: np.ndarray
+    obs: np.ndarray
+    views: tuple
+
+
+class Results(NamedTuple):
+    """A phase's returns and steps (item order) and statistics rows."""
+    returns: np.ndarray
+    steps: np.ndarray
+    stats: np.ndarray
+
+
 @njit(cache=True, error_model="numpy")
-def _episode(constants, obs_index, obs_scale, spec, params, packed, norm, action_consts, start_state, max_steps, state, obs,
-             views, stats, collect):
-    """One episode from ``start_state`` (6,); returns (return, steps). Buffers are the caller's.
+def _episode(task, params, packed, start_state, buffers, stats, collect):
+    """One episode of :class:`EpisodeTask` ``task`` from ``start_state`` (6,); returns (return, steps).
+    Buffers (:class:`EpisodeBuffers`, ``stats``) are the caller's.
 
     An episode earns 1 per step that ends inside the limits, 0 for the failing step, and stops
     at failure or after ``max_steps`` steps; the failing step is counted in the steps.
     """
+    constants, obs_index, obs_scale, spec = task.constants, task.obs_index, task.obs_scale, task.spec
+    norm, action_consts, max_steps = task.norm, task.action_consts, task.max_steps
+    state, obs, views = buffers.state, buffers.obs, buffers.views
     for i in range(6):
         state[i] = start_state[i]
     reset_state(views)
@@ -49,17 +81,16 @@ def _episode(constants, obs_index, obs_scale, spec, params, packed, norm, action
 
 
 @njit(cache=True, error_model="numpy")
-def rollout_items(constants, obs_index, obs_scale, spec, params_kn, states_s6, item_genotype, item_state,
-                  item_collect, max_steps, packed, norm, action_consts, returns_out, steps_out, stats_out):
-    """Evaluate work items: item i runs genotype ``item_genotype[i]`` from state ``item_state[i]``;
-    the observations of the items with ``item_collect`` go to the next row of ``stats_out``.
+def rollout_items(task, params_kn, states_s6, item_genotype, item_state, item_collect, packed, results):
+    """Evaluate work items of :class:`EpisodeTask` ``task``: item i runs genotype ``item_genotype[i]`` from state
+    ``item_state[i]``, its return and steps into ``results`` (:class:`Results`); the observations of the items
+    with ``item_collect`` go to the next row of ``results.stats``.
 
     A genotype's LSTM weights are re-packed only when the genotype changes from one item to the next.
     """
-    state = np.empty(6)
-    obs = np.empty(obs_index.shape[0], dtype=np.float32)
+    spec, returns_out, steps_out, stats_out = task.spec, results.returns, results.steps, results.stats
+    buffers = EpisodeBuffers(np.empty(6), np.empty(task.obs_index.shape[0], dtype=np.float32), new_buffers(spec))
     is_lstm = spec[S_ARCH] == ARCH_LSTM
-    views = new_buffers(spec)
     packed_for = -1
     row = 0
     for i in range(item_genotype.shape[0]):
@@ -68,8 +99,7 @@ def rollout_items(constants, obs_index, obs_scale, spec, params_kn, states_s6, i
             pack_lstm(spec, params_kn[g], packed)
             packed_for = g
         collect = item_collect[i]
-        total, t = _episode(constants, obs_index, obs_scale, spec, params_kn[g], packed, norm, action_consts,
-                            states_s6[item_state[i]], max_steps, state, obs, views, stats_out[row], collect)
+        total, t = _episode(task, params_kn[g], packed, states_s6[item_state[i]], buffers, stats_out[row], collect)
         row += collect
         returns_out[i] = total
         steps_out[i] = t
@@ -122,9 +152,10 @@ class DoublePoleRollout(Rollout):
 
     def run_items(self, params_kn, states_s6, item_genotype, item_state, collect, returns, steps, stats):
         """The compiled call behind :meth:`items` (checked arrays in, results written in place)."""
-        rollout_items(self.constants, self.obs_index, self.obs_scale, self.spec, params_kn, states_s6,
-                      item_genotype, item_state, collect, self.max_steps, self._packed, normalization(self.network),
-                      action_constants(self.network), returns, steps, stats)
+        task = EpisodeTask(self.constants, self.obs_index, self.obs_scale, self.spec, normalization(self.network),
+                           action_constants(self.network), self.max_steps)
+        rollout_items(task, params_kn, states_s6, item_genotype, item_state, collect, self._packed,
+                      Results(returns, steps, stats))
 
 
 @njit(cache=True)

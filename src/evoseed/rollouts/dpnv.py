@@ -18,23 +18,27 @@ from evoseed.envs.physics import PoleConstants
 from evoseed.policies.codes import ARCH_LSTM, LOGISTIC
 from evoseed.policies.compiled import (S_ARCH, action_constants, action_output, network_spec, new_buffers,
                                        normalization, pack_lstm, packed_weights, policy_step, reset_state)
+from evoseed.rollouts.double_pole import EpisodeBuffers, EpisodeTask
 
 
 @njit(cache=True, error_model="numpy")
-def run_trial(constants, spec, params, packed, norm, action_consts, start_state, max_steps, state, obs, views, stats,
-              jiggle_ring):
-    """One trial of one network from ``start_state`` for up to ``max_steps`` steps: (balanced, fitness).
+def run_trial(task, params, packed, start_state, buffers, stats, jiggle_ring):
+    """One trial of one network from ``start_state`` for up to ``task.max_steps`` steps (``task``:
+    :class:`evoseed.rollouts.double_pole.EpisodeTask`, the observation DPNV's): (balanced, fitness).
 
     Each step: observe (float32 x/4.8, theta1/0.52, theta2/0.52), one network update, the float32 output a,
     F = (a - 0.5) * 20 held for the two RK4 sub-steps; the step fails if the new state is outside the
     limits (or not finite). ``balanced`` counts the steps that did not fail; ``fitness`` is Gruau's
-    (:func:`gruau_fitness`, meaningful for ``max_steps`` = 1,000). The buffers are the caller's.
+    (:func:`gruau_fitness`, meaningful for ``max_steps`` = 1,000). The buffers
+    (:class:`~evoseed.rollouts.double_pole.EpisodeBuffers`, ``stats``, ``jiggle_ring``) are the caller's.
     """
+    constants, spec, norm, action_consts, max_steps = task.constants, task.spec, task.norm, task.action_consts, task.max_steps
+    state, obs, views = buffers.state, buffers.obs, buffers.views
     state[:] = start_state
     reset_state(views)
     balanced = 0
     while balanced < max_steps:
-        physics.observe(state, physics.OBS_INDEX_NO_VELOCITIES, physics.OBS_SCALE_NO_VELOCITIES, obs)
+        physics.observe(state, task.obs_index, task.obs_scale, obs)
         if not policy_step(spec, params, packed, obs, views, norm, stats, False):
             break
         action = action_output(spec, params, views[4], 0, action_consts)
@@ -48,34 +52,36 @@ def run_trial(constants, spec, params, packed, norm, action_consts, start_state,
 
 @njit(cache=True, error_model="numpy")
 def _trial_buffers(spec):
-    """The scratch :func:`run_trial` works in: (state, observation, network buffers, statistics row, jiggle ring)."""
-    return np.empty(6), np.empty(3, dtype=np.float32), new_buffers(spec), np.zeros(7), np.zeros(JIGGLE_WINDOW)
+    """The scratch :func:`run_trial` works in: (episode buffers (state, observation, network buffers), statistics
+    row, jiggle ring)."""
+    return (EpisodeBuffers(np.empty(6), np.empty(3, dtype=np.float32), new_buffers(spec)), np.zeros(7),
+            np.zeros(JIGGLE_WINDOW))
 
 
 @njit(cache=True, error_model="numpy")
-def run_trials(constants, spec, params_kn, starts_s6, max_steps, packed, norm, action_consts, balanced_ks, fitness_ks):
+def run_trials(task, params_kn, starts_s6, packed, balanced_ks, fitness_ks):
     """Every genotype row k from every start row s: (balanced, fitness) into ``[k, s]`` of the outputs."""
-    state, obs, views, stats, jiggle_ring = _trial_buffers(spec)
+    spec = task.spec
+    buffers, stats, jiggle_ring = _trial_buffers(spec)
     for k in range(params_kn.shape[0]):
         if spec[S_ARCH] == ARCH_LSTM:
             pack_lstm(spec, params_kn[k], packed)
         for s in range(starts_s6.shape[0]):
-            balanced_ks[k, s], fitness_ks[k, s] = run_trial(constants, spec, params_kn[k], packed, norm, action_consts,
-                                                            starts_s6[s], max_steps, state, obs, views, stats,
+            balanced_ks[k, s], fitness_ks[k, s] = run_trial(task, params_kn[k], packed, starts_s6[s], buffers, stats,
                                                             jiggle_ring)
 
 
 @njit(cache=True, error_model="numpy")
-def run_trials_until(constants, spec, params_n, starts_s6, order, max_steps, max_failures, packed, norm, action_consts,
-                     balanced_s):
-    """One genotype from the starts ``starts_s6[order[0]], starts_s6[order[1]], ...``, up to ``max_steps``
+def run_trials_until(task, params_n, starts_s6, order, max_failures, packed, balanced_s):
+    """One genotype from the starts ``starts_s6[order[0]], starts_s6[order[1]], ...``, up to ``task.max_steps``
     steps each, until ``max_failures`` trials have failed (fallen before ``max_steps``) or the order is done.
     Balanced steps go into ``balanced_s[s]`` of each start run, -1 into the others; returns the trials run.
 
     Each trial starts from a reset network and its start state (:func:`run_trial`), so a start's step count
     does not depend on the order or on the trials run before it: these are :func:`run_trials`'s numbers.
     """
-    state, obs, views, stats, jiggle_ring = _trial_buffers(spec)
+    spec, max_steps = task.spec, task.max_steps
+    buffers, stats, jiggle_ring = _trial_buffers(spec)
     balanced_s[:] = -1
     if spec[S_ARCH] == ARCH_LSTM:
         pack_lstm(spec, params_n, packed)
@@ -83,8 +89,7 @@ def run_trials_until(constants, spec, params_n, starts_s6, order, max_steps, max
     run = 0
     while run < order.shape[0] and failures < max_failures:
         s = order[run]
-        balanced_s[s], _ = run_trial(constants, spec, params_n, packed, norm, action_consts, starts_s6[s], max_steps,
-                                     state, obs, views, stats, jiggle_ring)
+        balanced_s[s], _ = run_trial(task, params_n, packed, starts_s6[s], buffers, stats, jiggle_ring)
         if balanced_s[s] < max_steps:
             failures += 1
         run += 1
@@ -119,6 +124,11 @@ class DPNV:
         self._start = START_STATE.reshape(1, 6).copy()
         self._grid = generalisation_starts()
 
+    def _task(self, max_steps: int) -> EpisodeTask:
+        """The trials' shared data, up to ``max_steps`` steps each (DPNV observes x, theta1, theta2)."""
+        return EpisodeTask(self.constants, physics.OBS_INDEX_NO_VELOCITIES, physics.OBS_SCALE_NO_VELOCITIES, self._spec,
+                           self._norm, self._consts, int(max_steps))
+
     def trials(self, params_kn: np.ndarray, starts_s6: np.ndarray, max_steps: int):
         """Every genotype row from every start row, up to ``max_steps`` steps each: (balanced (K, S),
         Gruau fitness (K, S))."""
@@ -128,8 +138,7 @@ class DPNV:
         assert starts_s6.ndim == 2 and starts_s6.shape[1] == 6, starts_s6.shape
         balanced = np.empty((params_kn.shape[0], starts_s6.shape[0]), dtype=np.int64)
         fitness = np.empty(balanced.shape)
-        run_trials(self.constants, self._spec, params_kn, starts_s6, int(max_steps), self._packed, self._norm,
-                   self._consts, balanced, fitness)
+        run_trials(self._task(max_steps), params_kn, starts_s6, self._packed, balanced, fitness)
         return balanced, fitness
 
     def fitness(self, params_kn: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -156,8 +165,7 @@ class DPNV:
         assert params_n.shape[0] == self.nparams, (params_n.shape, self.nparams)
         assert np.array_equal(np.sort(order), np.arange(len(self._grid))), "order must be a permutation of the starts"
         balanced = np.empty(len(self._grid), dtype=np.int64)
-        run_trials_until(self.constants, self._spec, params_n, self._grid, order, TRIAL_STEPS, int(max_failures),
-                         self._packed, self._norm, self._consts, balanced)
+        run_trials_until(self._task(TRIAL_STEPS), params_n, self._grid, order, int(max_failures), self._packed, balanced)
         return balanced
 
     def balances(self, params_n: np.ndarray, steps: int) -> int:

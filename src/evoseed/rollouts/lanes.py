@@ -25,9 +25,9 @@ from evoseed.envs import physics
 from evoseed.envs.physics import C_ACTION_OFFSET, C_FORCE_SCALE, C_SUBSTEPS, C_TAU
 from evoseed.policies.codes import ARCH_FEED_FORWARD, ARCH_LSTM, ARCH_RECURRENT, LINEAR, LOGISTIC, TANH
 from evoseed.policies.compiled import S_HIDDENS, S_INPUTS, S_OUTPUTS, collect_observation, normalization
-from evoseed.policies.lanes import move_lane, new_lane_buffers, policy_step_lanes, reset_lane
+from evoseed.policies.lanes import NetLanes, move_lane, new_lane_buffers, policy_step_lanes, reset_lane
 from evoseed.rollouts import ItemStream
-from evoseed.rollouts.double_pole import DoublePoleRollout
+from evoseed.rollouts.double_pole import DoublePoleRollout, Results  # noqa: F401 (Results: the lanes' too)
 
 #: Lanes per kernel call, chosen by measurement (docs/lanes.md section 3).
 LANES = 64
@@ -87,13 +87,6 @@ class Lanes(NamedTuple):
     ints: LaneInts
 
 
-class Results(NamedTuple):
-    """A phase's returns and steps (item order) and statistics rows."""
-    returns: np.ndarray
-    steps: np.ndarray
-    stats: np.ndarray
-
-
 @_compile
 def _load(lane, item, feed, lanes):
     """Start item ``item`` of this feed in lane ``lane``: its genotype's weights (unless that genotype,
@@ -138,8 +131,8 @@ def advance_lanes(constants, force, positions, lanes):
     for _ in range(int(constants[C_SUBSTEPS])):
         for l in range(lanes):
             (positions[0, l], positions[1, l], positions[2, l], positions[3, l], positions[4, l],
-             positions[5, l]) = physics.rk4_substep(constants, force[l], tau, positions[0, l], positions[1, l],
-                                                    positions[2, l], positions[3, l], positions[4, l], positions[5, l])
+             positions[5, l]) = physics.rk4_substep(constants, force[l], tau, physics.PoleState(
+                 positions[0, l], positions[1, l], positions[2, l], positions[3, l], positions[4, l], positions[5, l]))
 
 
 @_compile
@@ -188,6 +181,7 @@ def stream_lanes(task, feed, drain, lanes, results, inputs, hiddens, outputs):
         _load(busy, next_item, feed, lanes)
         busy += 1
         next_item += 1
+    net = NetLanes(weights, observations, net_state, buffers.z, buffers.acc)
     force_scale = constants[C_FORCE_SCALE]
     action_offset = constants[C_ACTION_OFFSET]  # 0 but on DPNV's constants: a - 0 is a, bit for bit
     while busy > 0 and (drain or busy == width):
@@ -213,7 +207,7 @@ def stream_lanes(task, feed, drain, lanes, results, inputs, hiddens, outputs):
         for lane in range(busy):
             if lane_row[lane] >= 0:
                 collect_observation(I, observations[:, lane], stats_out[lane_row[lane]])
-        policy_step_lanes(task.spec, weights, observations, task.norm, net_state, buffers.z, buffers.acc, busy, I, H, O)
+        policy_step_lanes(task.spec, task.norm, net, busy, I, H, O)
         output = net_state[4]
         for l in range(busy):
             force[l] = (np.float64(np.float32(output[0, l])) - action_offset) * force_scale
