@@ -164,13 +164,11 @@ def _layer(weights, layer, inputs, recurrent, recurrent_inputs, out, acc, lanes)
     """Receiver r = activation(bias + weights over ``inputs`` + weights over ``recurrent_inputs`` if
     ``recurrent``), as :func:`evoseed.policies.compiled._layer` (the same :class:`~evoseed.policies.compiled.Layer`
     and :class:`~evoseed.policies.compiled.Senders`), for every lane."""
-    has_bias, bias_base, kind = layer.has_bias, layer.bias_row, layer.kind
-    senders, nsenders, w_in = inputs.values, inputs.count, inputs.row
-    previous, nprevious, w_rec = recurrent_inputs.values, recurrent_inputs.count, recurrent_inputs.row
+    ins, recs = inputs, recurrent_inputs
     for r in range(layer.receivers):
-        _sum_into(acc, has_bias, weights, bias_base + r, Senders(senders, nsenders, w_in + r * nsenders), recurrent,
-                  Senders(previous, nprevious, w_rec + r * nprevious), lanes)
-        _activate(kind, acc, out, r, lanes)
+        _sum_into(acc, layer.has_bias, weights, layer.bias_row + r, Senders(ins.values, ins.count, ins.row + r * ins.count),
+                  recurrent, Senders(recs.values, recs.count, recs.row + r * recs.count), lanes)
+        _activate(layer.kind, acc, out, r, lanes)
 
 
 @_compile

@@ -25,14 +25,14 @@ from evoseed.rollouts import Rollout
 
 
 class EpisodeTask(NamedTuple):
-    """What every episode of a call shares: the physics constants, the observed rows of the state and their
-    scales, the network spec, the normalisation (mean, std) rows, the action constants, the step limit."""
-    constants: np.ndarray
-    obs_index: np.ndarray
-    obs_scale: np.ndarray
+    """What every episode of a call shares: the network spec, the normalisation (mean, std) rows, the action
+    constants, the physics constants, the observed rows of the state and their scales, the step limit."""
     spec: np.ndarray
     norm: np.ndarray
     action_consts: np.ndarray
+    constants: np.ndarray
+    obs_index: np.ndarray
+    obs_scale: np.ndarray
     max_steps: int
 
 
@@ -152,8 +152,8 @@ class DoublePoleRollout(Rollout):
 
     def run_items(self, params_kn, states_s6, item_genotype, item_state, collect, returns, steps, stats):
         """The compiled call behind :meth:`items` (checked arrays in, results written in place)."""
-        task = EpisodeTask(self.constants, self.obs_index, self.obs_scale, self.spec, normalization(self.network),
-                           action_constants(self.network), self.max_steps)
+        task = EpisodeTask(self.spec, normalization(self.network), action_constants(self.network), self.constants,
+                           self.obs_index, self.obs_scale, self.max_steps)
         rollout_items(task, params_kn, states_s6, item_genotype, item_state, collect, self._packed,
                       Results(returns, steps, stats))
 

@@ -126,8 +126,8 @@ class DPNV:
 
     def _task(self, max_steps: int) -> EpisodeTask:
         """The trials' shared data, up to ``max_steps`` steps each (DPNV observes x, theta1, theta2)."""
-        return EpisodeTask(self.constants, physics.OBS_INDEX_NO_VELOCITIES, physics.OBS_SCALE_NO_VELOCITIES, self._spec,
-                           self._norm, self._consts, int(max_steps))
+        return EpisodeTask(self._spec, self._norm, self._consts, self.constants, physics.OBS_INDEX_NO_VELOCITIES,
+                           physics.OBS_SCALE_NO_VELOCITIES, int(max_steps))
 
     def trials(self, params_kn: np.ndarray, starts_s6: np.ndarray, max_steps: int):
         """Every genotype row from every start row, up to ``max_steps`` steps each: (balanced (K, S),
