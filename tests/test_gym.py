@@ -17,7 +17,7 @@ from evoseed.envs import GYM_IDS, physics, register_gym_ids
 from evoseed import keys
 from evoseed.io.files import load_stats
 from evoseed.policies.compiled import action_constants, network_spec, normalization, pack_lstm, work_size
-from evoseed.rollouts.gym import ActionMap, ActTask, GymRollout, act, make_env
+from evoseed.rollouts.gym import ActionMap, GymRollout, act, make_env
 from evoseed.rollouts.reference import run_episodes
 from evoseed.parallel import SerialCommunicator
 from evoseed.policies import make_network
@@ -122,8 +122,8 @@ def test_compiled_act_equals_network_act(env_id, kw):
         out = np.zeros(actions.noutputs, dtype=actions.dtype if not actions.discrete else np.float64)
         for obs in rng.normal(0, 2.0, (30, actions.ninputs)).astype(np.float32):
             expected = actions.action(net.act(obs))
-            code = act(ActTask(spec, normalization(net), action_constants(net), actions.discrete, actions.bounds), params,
-                       rollout.packed, obs, work, NO_STATS, False, out)
+            code = act(spec, params, rollout.packed, obs, work, normalization(net), NO_STATS, False,
+                       action_constants(net), actions.discrete, actions.bounds, out)
             if actions.discrete:
                 assert actions.start + code == expected
             else:
@@ -155,8 +155,8 @@ def test_box_actions_span_the_bounds_and_discrete_ties_take_the_lowest_index():
     params = np.zeros(net.nparams)
     params[:2] = 20.0  # both output biases: tanh saturates to exactly 1
     spec = network_spec(net)
-    code = act(ActTask(spec, normalization(net), action_constants(net), True, discrete.bounds), params, np.zeros((1, 1)),
-               np.ones(4, np.float32), np.zeros(work_size(spec)), NO_STATS, False, np.zeros(1))
+    code = act(spec, params, np.zeros((1, 1)), np.ones(4, np.float32), np.zeros(work_size(spec)), normalization(net),
+               NO_STATS, False, action_constants(net), True, discrete.bounds, np.zeros(1))
     assert code == 0 == discrete.action(np.float32([1.0, 1.0]))
 
 

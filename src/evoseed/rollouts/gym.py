@@ -32,7 +32,6 @@ from __future__ import annotations
 import importlib
 import math
 import sys
-from typing import NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -127,27 +126,16 @@ class ActionMap:
         return out
 
 
-class ActTask(NamedTuple):
-    """What every step of an episode shares: the network spec, its normalisation (mean, std) rows, its action
-    constants (:func:`evoseed.policies.compiled.action_constants`), whether the action is Discrete, the Box
-    bounds (:attr:`ActionMap.bounds`)."""
-    spec: np.ndarray
-    norm: np.ndarray
-    action_consts: np.ndarray
-    discrete: bool
-    bounds: np.ndarray
-
-
 @njit(cache=True, error_model="numpy")
-def act(task, params, packed, obs, work, stats, collect, action):
-    """One policy step on ``obs`` and the action it takes (with its action noise, if any); ``task``: :class:`ActTask`.
+def act(spec, params, packed, obs, work, norm, stats, collect, action_consts, discrete, bounds, action):
+    """One policy step on ``obs`` and the action it takes (with its action noise, if any; ``action_consts``:
+    :func:`evoseed.policies.compiled.action_constants`).
 
     ``work`` holds the network's state and scratch (:func:`evoseed.policies.compiled.work_size`;
     zero it at each episode start). Returns the Discrete action index (without ``start``), or 0 for
     a Box action written to ``action``; ``BAD_OBSERVATION`` / ``BAD_OUTPUT`` when the observation /
     the outputs are not all finite.
     """
-    spec, norm, action_consts, discrete, bounds = task.spec, task.norm, task.action_consts, task.discrete, task.bounds
     views = buffers(spec, work)
     if not policy_step(spec, params, packed, obs, views, norm, stats, collect):
         return BAD_OBSERVATION
@@ -212,11 +200,10 @@ class GymRollout(Rollout):
     def episode(self, params_n: np.ndarray, seed: int, stats: np.ndarray, collect: bool = False) -> tuple[float, int]:
         """(return, steps) of one episode from ``env.reset(seed=seed)``; parameters already packed
         (LSTM: :meth:`prepare`); with ``collect`` its observations are summed into ``stats``."""
-        step, packed, work = self.env.step, self.packed, self.work
-        discrete, action, start = self.actions.discrete, self.action_buffer, self.actions.start
+        step, spec, packed, work = self.env.step, self.spec, self.packed, self.work
+        discrete, bounds, action, start = self.actions.discrete, self.actions.bounds, self.action_buffer, self.actions.start
         flatten, max_steps = self.actions.flatten, self.max_steps
-        task = ActTask(self.spec, normalization(self.network), action_constants(self.network), discrete,
-                       self.actions.bounds)
+        norm, action_consts = normalization(self.network), action_constants(self.network)
         obs, _ = self.env.reset(seed=seed)
         work[:] = 0.0  # the network's state, as evorobotpy's resetNet
         if self.network.action_noise:
@@ -225,7 +212,7 @@ class GymRollout(Rollout):
         while t < max_steps:
             if flatten or type(obs) is not np.ndarray:
                 obs = np.asarray(obs).reshape(-1)
-            code = act(task, params_n, packed, obs, work, stats, collect, action)
+            code = act(spec, params_n, packed, obs, work, norm, stats, collect, action_consts, discrete, bounds, action)
             if code < 0:
                 return math.nan, t
             obs, reward, terminated, truncated, _ = step(start + code if discrete else action.copy())
