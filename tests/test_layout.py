@@ -3,10 +3,14 @@ is written twice. Read from the sources with ``ast`` (nothing is imported)."""
 
 import ast
 import re
+import sys
 from collections import defaultdict
 from pathlib import Path
 
 from conftest import ROOT
+
+sys.path.insert(0, str(ROOT / "tools"))
+import import_graph as _import_graph  # noqa: E402 - the one reader of the package's imports
 
 PACKAGE = ROOT / "src" / "evoseed"
 
@@ -21,28 +25,7 @@ def module_name(path: Path) -> str:
 MODULES = {module_name(p): p for p in PACKAGE.rglob("*.py")}
 
 
-def imports_of(name: str) -> set[str]:
-    """The evoseed modules ``name`` imports anywhere in its source (lazy imports included)."""
-    path = MODULES[name]
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.Import):
-            targets = [alias.name for alias in node.names]
-        elif isinstance(node, ast.ImportFrom):
-            base = node.module or ""
-            if node.level:
-                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
-                base = ".".join(anchor + ([base] if base else []))
-            # "from package import submodule" imports the submodule
-            targets = [f"{base}.{alias.name}" if f"{base}.{alias.name}" in MODULES else base for alias in node.names]
-        else:
-            continue
-        found.update(t for t in targets if t in MODULES and t != name)
-    return found
-
-
-GRAPH = {name: imports_of(name) for name in MODULES}
+GRAPH = _import_graph.read_graph(PACKAGE)  # the evoseed modules each module imports anywhere (lazy ones too)
 
 
 def test_no_import_cycle():
