@@ -18,6 +18,7 @@ Nothing outside :mod:`evoseed.es.registry` tests which strategy it holds.
 from __future__ import annotations
 
 import hashlib
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
 from typing import Any, ClassVar
@@ -137,8 +138,6 @@ class RankShare:
 
     def sum_over_ranks(self, local: np.ndarray) -> np.ndarray:
         """The sum of every rank's ``local`` (int64), timed."""
-        import time
-
         started = time.perf_counter()
         total = self.sum_int64(local)
         self.comm_seconds += time.perf_counter() - started
