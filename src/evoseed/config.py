@@ -249,11 +249,26 @@ class PolicyConfig:
         if self.architecture == 3 and self.winit != 0:  # evorobotpy's normc and uniform leave LSTM gates unset
             raise _fail(f"[POLICY] winit = {self.winit}: not supported by evoseed with architecture = 3 (LSTM) "
                         f"(evorobotpy fills only part of the LSTM block that way; supported: 0 (xavier))")
-        if self.nlayers > 1 and self.architecture == ARCH_FEED_FORWARD and self.nhiddens > 0:
-            raise _fail(f"[POLICY] nlayers = {self.nlayers}: not supported by evoseed with architecture = 0 and "
-                        f"nhiddens = {self.nhiddens} (evorobotpy's lib/evonet.cpp initNetArchitecture builds no "
-                        f"connection block for a feed-forward network with nlayers > 1, so its outputs stay 0; "
-                        f"supported: 1)")
+        layers = self.hidden_layers
+        if layers and min(layers) < 1:
+            raise _fail(f"[POLICY] nhiddens2 = {self.nhiddens2}: with nlayers = 2 the first layer has 2 x nhiddens - "
+                        f"nhiddens2 = {layers[0]} units (lib/evonet.cpp); expected nhiddens2 < {2 * self.nhiddens}")
+
+    @property
+    def hidden_layers(self) -> tuple[int, ...]:
+        """The hidden layers' sizes, input side first, as evorobotpy2's lib/evonet.cpp builds them from the
+        nhiddens x nlayers units bin/policy.py passes it (docs/networks.md): none without hidden units; one layer
+        of nhiddens x nlayers for architectures 1, 2 and 3 (evonet forces nlayers to 1 there); a feed-forward
+        network has nlayers layers of nhiddens, except that nlayers = 2 with nhiddens2 > 0 makes them
+        2 x nhiddens - nhiddens2 and nhiddens2."""
+        total = self.nhiddens * self.nlayers
+        if total == 0:
+            return ()
+        if self.architecture != ARCH_FEED_FORWARD or self.nlayers == 1:
+            return (total,)
+        if self.nlayers == 2 and self.nhiddens2 > 0:
+            return (total - self.nhiddens2, self.nhiddens2)
+        return (self.nhiddens,) * self.nlayers
 
     @property
     def hidden_units(self) -> int:
@@ -378,7 +393,18 @@ def parse_config(text: str, source: str = "<string>") -> Config:
             raise _fail(f"{where}: {err}") from None
     adapt, policy = parts
     _check_saveeachg_order(parser, adapt, where)
+    _check_evorobotpy_layers(policy, where)
     return Config(adapt=adapt, policy=policy, path=str(source))
+
+
+def _check_evorobotpy_layers(policy: PolicyConfig, where: str) -> None:
+    """evorobotpy's lib/evonet.cpp (unlike evorobotpy2's) builds no connection block for a feed-forward network
+    with hidden units and nlayers > 1, so its outputs stay 0: refused in an evorobotpy ([ADAPT]) file."""
+    if policy.nlayers > 1 and policy.architecture == ARCH_FEED_FORWARD and policy.nhiddens > 0:
+        raise _fail(f"{where}: [POLICY] nlayers = {policy.nlayers}: not supported by evoseed with architecture = 0 and "
+                    f"nhiddens = {policy.nhiddens} (evorobotpy's lib/evonet.cpp initNetArchitecture builds no "
+                    f"connection block for a feed-forward network with nlayers > 1, so its outputs stay 0; "
+                    f"supported: 1)")
 
 
 def _check_saveeachg_order(parser: configparser.ConfigParser, adapt: AdaptConfig, where: str) -> None:
