@@ -209,7 +209,8 @@ def test_nlayers_of_a_feed_forward_network_with_hidden_units_is_refused_with_the
     message = config_error(with_key("POLICY", "nlayers", "2"))  # architecture 0 and nhiddens 50: the defaults
     assert message == (f"{SRC}: [POLICY] nlayers = 2: not supported by evoseed with architecture = 0 and "
                        f"nhiddens = 50 (evorobotpy's lib/evonet.cpp initNetArchitecture builds no connection block "
-                       f"for a feed-forward network with nlayers > 1, so its outputs stay 0; supported: 1)")
+                       f"for a feed-forward network with nlayers > 1, so its outputs stay 0; supported: 1; evorobotpy2's [EXP] "
+                       f"files have them)")
     for text in ("nlayers = 0", "nlayers = -1"):
         assert "expected an integer >= 1" in config_error(f"{ADAPT_MIN}[POLICY]\n{text}\n")
 
@@ -319,10 +320,17 @@ def test_unknown_section():
         f"{SRC}: unknown section [EVAL] (expected [ADAPT] and [POLICY])")
 
 
-@pytest.mark.parametrize("header", ["[adapt]", "[Policy]", "[DEFAULT]", "[EXP]"])
+@pytest.mark.parametrize("header", ["[adapt]", "[Policy]", "[DEFAULT]", "[ALGO]"])
 def test_other_sections_are_unknown(header):
     message = config_error(f"{ADAPT_MIN}{header}\n")
     assert f"unknown section {header}" in message
+
+
+def test_a_file_mixing_the_dialects_is_refused():
+    """[EXP] is evorobotpy2's first section, [ADAPT] evorobotpy's: not both in one file."""
+    assert config_error(f"{ADAPT_MIN}[EXP]\n") == (
+        f"{SRC}: both [ADAPT] (evorobotpy's files) and [EXP] (evorobotpy2's): a file is written in one dialect "
+        f"(docs/config_keys.md)")
 
 
 def test_a_task_section_is_read_as_evorobotpy_reads_it():

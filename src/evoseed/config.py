@@ -1,13 +1,23 @@
-"""Read evorobotpy's experiment .ini files ([ADAPT], [POLICY]) into frozen, validated dataclasses.
+"""Read the experiment .ini files of evorobotpy and evorobotpy2 into frozen, validated dataclasses.
 
-evorobotpy (snolfi/evorobotpy, es.py and policy.py) reads these files with Python's configparser,
-so keys are case-insensitive, and it stops on unknown keys. evoseed reads the same files unchanged,
-with evorobotpy's defaults, and rejects what it does not implement. Every problem is a
+Two dialects, one key table (docs/config_keys.md):
+
+- **evorobotpy** (snolfi/evorobotpy, bin/es.py and bin/policy.py): ``[ADAPT]`` (the strategy and the run)
+  and ``[POLICY]`` (the network and its evaluation);
+- **evorobotpy2** (snolfi/evorobotpy2, bin/es.py, bin/openaies.py, bin/sss.py, bin/policy.py): ``[EXP]``
+  (environment, algo), ``[ALGO]`` (the strategy's keys: which ones depends on ``algo``) and ``[POLICY]``
+  (which also holds nrobots and heterogeneous, and spells ntrials/nttrials ``episodes``/``pepisodes``).
+
+A file with ``[EXP]`` is evorobotpy2's, one with ``[ADAPT]`` evorobotpy's. Both read Python's configparser,
+so keys are case-insensitive, and both stop on unknown keys. evoseed reads either unchanged, with the
+defaults of the dialect the file is written in, and rejects what it does not implement. Every problem is a
 `ConfigError` of one line naming the file, the section, the key, the bad value and what is allowed.
 
-Each key is declared once, as one line in `AdaptConfig` or `PolicyConfig`: its field name, type
-and default, its ini spelling when that differs, and the `_Rule` of allowed values. Parsing,
-validation (also on `dataclasses.replace`), error messages and `Config.to_ini` all read those lines.
+Each key is declared once, as one line in `AdaptConfig` or `PolicyConfig`: its field name, type and
+evorobotpy's default, its spelling in each dialect when that differs from the field name, evorobotpy2's
+default when that differs, and the `_Rule` of allowed values. Parsing, validation (also on
+`dataclasses.replace`), error messages and `Config.to_ini` all read those lines. A few keys carry what
+differs in the dialects' generation (evalCenter, symseed, normfrom: docs/evorobotpy2.md).
 """
 
 import configparser
@@ -114,6 +124,20 @@ _MAXMSTEPS = _Rule(
 #: ``[ADAPT] algo`` values evoseed runs (docs/strategies.md), and those evorobotpy also knows
 ALGOS = {"Salimans": "OpenAI-ES", "SSS": "", "CMAES": "", "xNES": "", "sNES": ""}
 _EVOROBOTPY_ALGOS = ("pepg", "coevo2", "coevo2r")
+#: ``[EXP] algo``: evorobotpy2's spelling of evoseed's names where it differs (its es.py knows OpenAI-ES, SSS,
+#: coevo and coevo2; evoseed adds its other strategies under their evorobotpy names)
+V2_ALGO_NAMES = {"Salimans": "OpenAI-ES"}
+_EVOROBOTPY2_ALGOS = ("coevo", "coevo2")
+#: the [ALGO] keys evorobotpy2 reads, by algo (evoseed's field names): bin/openaies.py and bin/sss.py; evoseed's
+#: other strategies read OpenAI-ES's, with sampleSize their lambda and noiseStdDev their sigma
+_V2_ALGO_KEYS = {"Salimans": ("maxmsteps", "stepsize", "noise_std", "sample_size", "wdecay", "symseed", "saveeach"),
+                 "SSS": ("maxmsteps", "noise_std", "sample_size", "saveeach")}
+_V2_ALGO_FIELDS = frozenset(_V2_ALGO_KEYS["Salimans"])
+#: evorobotpy2's bin/sss.py names its population popsize and its mutation's std mutation
+_V2_SSS_SPELLING = {"noise_std": "mutation", "sample_size": "popsize"}
+#: ``normfrom``: which episodes feed the observation statistics (``normalize = 1``): evorobotpy's 1% of all
+#: episodes, or evorobotpy2's generalisation-test episodes, 1% of the samples' episodes a generation (docs/evorobotpy2.md)
+NORM_SOURCES = {"all": "1% of every episode, evorobotpy", "test": "the test's episodes, evorobotpy2"}
 
 # lib/evonet.cpp's constructor turns any nbins outside 1..20 into 1 (no bins): refused rather than guessed.
 _NBINS = _Rule(f"an integer from 1 to {MAX_BINS} (evorobotpy's lib/evonet.cpp turns any other value into 1, no bins)",
@@ -126,19 +150,67 @@ def _default_only(default: Any, evorobotpy: Callable[[Any], bool]) -> _Rule:
     return _one_of({default: ""}, evorobotpy=evorobotpy)
 
 
+#: the two dialects (module docstring)
+EVOROBOTPY, EVOROBOTPY2 = "evorobotpy", "evorobotpy2"
+DIALECTS = (EVOROBOTPY, EVOROBOTPY2)
+_SAME = object()  # a key's evorobotpy2 spelling or default is its evorobotpy one
+
+
 def _key(default: Any = dataclasses.MISSING, rule: _Rule | None = None, *, ini: str | None = None,
+         v1: bool = True, v2: str | None | object = _SAME, default2: Any = _SAME, rule1: _Rule | None = None,
          evoseed_only: bool = False, resumable: bool = False) -> Any:
-    """A config field: `default`, the `rule` for its values, its spelling in the .ini file when it
-    differs from the field name, whether it is evoseed's own key (unknown to evorobotpy), and
-    whether it may change when a run is resumed (it does not alter the trajectory)."""
+    """A config field: evorobotpy's `default`, the `rule` for its values, its spelling in evorobotpy's files
+    when it differs from the field name (`ini`), whether evorobotpy reads it (`v1`), its spelling in
+    evorobotpy2's files (`v2`: "SECTION name", or "name" in the class's evorobotpy2 section; None when
+    evorobotpy2 does not read it), evorobotpy2's default when it differs (`default2`), a stricter rule for
+    evorobotpy's files (`rule1`), whether it is evoseed's own key (read in both dialects, unknown to both
+    platforms), and whether it may change when a run is resumed (it does not alter the trajectory)."""
     assert rule is not None
-    return field(default=default, metadata={"rule": rule, "ini": ini, "evoseed_only": evoseed_only,
+    return field(default=default, metadata={"rule": rule, "ini": ini, "v1": v1, "v2": v2, "default2": default2,
+                                            "rule1": rule1, "evoseed_only": evoseed_only,
                                             "resumable": resumable})
 
 
 def _ini_name(f: dataclasses.Field) -> str:
-    """How key `f` is spelled in an .ini file (and in messages)."""
+    """How key `f` is spelled in an evorobotpy .ini file (and in messages)."""
     return f.metadata["ini"] or f.name
+
+
+def dialect_default(f: dataclasses.Field, dialect: str) -> Any:
+    """Key `f`'s default in files of `dialect`."""
+    if dialect == EVOROBOTPY2 and f.metadata["default2"] is not _SAME:
+        return f.metadata["default2"]
+    return f.default
+
+
+def _v2_spelling(cls: type, f: dataclasses.Field, algo: str) -> tuple[str, str] | None:
+    """(section, key) of field `f` of `cls` in an evorobotpy2 file whose algo is `algo` (evoseed's name), or
+    None when evorobotpy2 does not read it there."""
+    if f.metadata["evoseed_only"]:
+        return cls.SECTION2, f.name
+    v2 = f.metadata["v2"]
+    if v2 is None:
+        return None
+    if cls is AdaptConfig and f.name in _V2_ALGO_FIELDS:
+        keys = _V2_ALGO_KEYS.get(algo, _V2_ALGO_KEYS["Salimans"])
+        if f.name not in keys:
+            return None
+        if algo == "SSS" and f.name in _V2_SSS_SPELLING:
+            return "ALGO", _V2_SSS_SPELLING[f.name]
+    if v2 is _SAME:
+        return cls.SECTION2, _ini_name(f)
+    section, _, name = str(v2).rpartition(" ")
+    return section or cls.SECTION2, name
+
+
+def spelling(cls: type, f: dataclasses.Field, dialect: str, algo: str = "Salimans") -> tuple[str, str] | None:
+    """(section, key) of field `f` of section class `cls` in a file of `dialect`, or None when that platform
+    does not read it (its value is then the dialect's default)."""
+    if dialect == EVOROBOTPY2:
+        return _v2_spelling(cls, f, algo)
+    if not f.metadata["v1"] and not f.metadata["evoseed_only"]:
+        return None
+    return cls.SECTION, _ini_name(f)
 
 
 def _coerce(section: str, f: dataclasses.Field, value: Any) -> Any:
@@ -173,31 +245,37 @@ def _validate(section_config: Any) -> None:
 
 @dataclass(frozen=True)
 class AdaptConfig:
-    """[ADAPT]: the evolution strategy and the run (defaults are evorobotpy's, from es.py)."""
+    """The strategy and the run: evorobotpy's [ADAPT]; evorobotpy2's [EXP] and [ALGO], and nrobots and
+    heterogeneous of its [POLICY] (defaults are evorobotpy's, from es.py, unless ``default2`` says
+    evorobotpy2's, from its es.py and openaies.py)."""
 
     SECTION: ClassVar[str] = "ADAPT"
+    SECTION2: ClassVar[str] = "ALGO"
 
-    environment: str = _key(rule=_ENVIRONMENT)                    # required, no default
+    environment: str = _key(rule=_ENVIRONMENT, v2="EXP environment")  # required, no default
     maxmsteps: float = _key(1.0, _MAXMSTEPS, resumable=True)      # budget in millions of steps
     stepsize: float = _key(0.01, _above(0))                       # Adam learning rate
-    noise_std: float = _key(0.02, _above(0), ini="noiseStdDev")   # perturbation std deviation
-    sample_size: int = _key(20, _at_least(1), ini="sampleSize")   # OpenAI-ES: antithetic pairs; the others: lambda
+    noise_std: float = _key(0.02, _above(0), ini="noiseStdDev")   # perturbation std (evorobotpy2's SSS: mutation)
+    sample_size: int = _key(20, _at_least(1), ini="sampleSize")   # OpenAI-ES: pairs; the others: lambda (SSS2: popsize)
     wdecay: int = _key(0, _FLAG)                                  # weight decay
-    sameenvcond: int = _key(0, _FLAG)                             # same episode seeds for all
-    evalcenter: int = _key(1, _default_only(1, lambda v: v == 0), ini="evalCenter")  # also evaluate the centre
+    sameenvcond: int = _key(0, _FLAG, v2=None)                    # same episode seeds for all
+    symseed: int = _key(0, _FLAG, v1=False, default2=1)           # a pair's two candidates meet the same episodes
+    evalcenter: int = _key(1, _FLAG, ini="evalCenter", v2=None, default2=0,  # also evaluate the centre
+                           rule1=_default_only(1, lambda v: v == 0))
     saveeach: int = _key(60, _at_least(0), resumable=True)        # minutes between saves
     # fromgeneration comes first: es.py reads it into saveeachg, so to_ini's copy must not end with it
-    fromgeneration: int = _key(0, _default_only(0, lambda v: v > 0))             # restart from gen n
-    saveeachg: int = _key(0, _at_least(0), resumable=True)        # S<seed>G<gen>*.npy each n gens
-    nrobots: int = _key(1, _one_of({1: ""}, evorobotpy=lambda v: v > 1))
-    heterogeneous: int = _key(0, _one_of({0: ""}, evorobotpy={1}))
-    algo: str = _key("Salimans", _one_of(ALGOS, evorobotpy=_EVOROBOTPY_ALGOS))
-    # evoseed's own keys (evorobotpy does not know them):
+    fromgeneration: int = _key(0, _default_only(0, lambda v: v > 0), v2=None)    # restart from gen n
+    saveeachg: int = _key(0, _at_least(0), v2=None, resumable=True)  # S<seed>G<gen>*.npy each n gens
+    nrobots: int = _key(1, _one_of({1: ""}, evorobotpy=lambda v: v > 1), v2="POLICY nrobots")
+    heterogeneous: int = _key(0, _one_of({0: ""}, evorobotpy={1}), v2="POLICY heterogeneous")
+    algo: str = _key("Salimans", _one_of(ALGOS, evorobotpy=_EVOROBOTPY_ALGOS), v2="EXP algo")
+    # evoseed's own keys (neither platform knows them):
     checkpointeach: int = _key(10, _at_least(1), evoseed_only=True, resumable=True)  # gens a checkpoint
     noise_mode: str = _key("auto", _one_of({"auto": "", "shared": "", "reduce": ""}),
                            evoseed_only=True)
     checksumeach: int = _key(10, _at_least(1), evoseed_only=True, resumable=True)    # gens a checksum
     split: str = _key("auto", _one_of({"auto": "", "dynamic": ""}), evoseed_only=True)  # how work is shared out
+    normfrom: str = _key("all", _one_of(NORM_SOURCES), evoseed_only=True, default2="test")  # normalize's episodes
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -218,15 +296,17 @@ class AdaptConfig:
 
 @dataclass(frozen=True)
 class PolicyConfig:
-    """[POLICY]: the network and its evaluation (defaults are evorobotpy's, from policy.py)."""
+    """[POLICY]: the network and its evaluation (defaults are evorobotpy's, from policy.py; ``default2``
+    evorobotpy2's, from its policy.py)."""
 
     SECTION: ClassVar[str] = "POLICY"
+    SECTION2: ClassVar[str] = "POLICY"
 
-    ntrials: int = _key(1, _at_least(1))                          # episodes an evaluation
-    nttrials: int = _key(0, _at_least(0))                         # episodes a post-evaluation
+    ntrials: int = _key(1, _at_least(1), v2="episodes")           # episodes an evaluation
+    nttrials: int = _key(0, _at_least(0), v2="pepisodes", default2=1)  # episodes a post-evaluation
     maxsteps: int = _key(1000, _at_least(1))                      # steps an episode
     nhiddens: int = _key(50, _at_least(0))                        # hidden units (a layer)
-    nhiddens2: int = _key(0, _at_least(0))                        # read by evorobotpy, used by nothing
+    nhiddens2: int = _key(0, _at_least(0))                        # the 2nd of nlayers = 2 feed-forward layers
     nlayers: int = _key(1, _at_least(1))                          # nhiddens x nlayers hidden units
     bias: int = _key(0, _FLAG)
     out_type: int = _key(2, _one_of(OUTPUT_NAMES))                # output activation
@@ -280,6 +360,9 @@ class PolicyConfig:
 _SECTIONS = (AdaptConfig, PolicyConfig)
 #: a section some evorobotpy configs carry and evorobotpy's es.py and policy.py never read
 IGNORED_SECTION = "TASK"
+#: the sections of each dialect's files, and the one a file of that dialect must have
+DIALECT_SECTIONS = {EVOROBOTPY: ("ADAPT", "POLICY"), EVOROBOTPY2: ("EXP", "ALGO", "POLICY")}
+_REQUIRED_SECTION = {EVOROBOTPY: "ADAPT", EVOROBOTPY2: "EXP"}
 
 #: ini names of the keys that may change on resume (they do not alter the run)
 RESUMABLE_KEYS = tuple(_ini_name(f) for cls in _SECTIONS for f in fields(cls) if f.metadata["resumable"])
@@ -287,37 +370,77 @@ RESUMABLE_KEYS = tuple(_ini_name(f) for cls in _SECTIONS for f in fields(cls) if
 
 @dataclass(frozen=True)
 class Config:
-    """A whole experiment config: [ADAPT], [POLICY] and the file it came from."""
+    """A whole experiment config: its strategy and run (`adapt`), its network (`policy`), the file it came
+    from and the dialect that file is written in (module docstring)."""
 
     adapt: AdaptConfig
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     path: str = "<string>"
+    dialect: str = EVOROBOTPY
 
     def __post_init__(self) -> None:
         if not isinstance(self.adapt, AdaptConfig) or not isinstance(self.policy, PolicyConfig):
             raise TypeError("Config needs an AdaptConfig and a PolicyConfig")
+        if self.dialect not in DIALECTS:
+            raise _fail(f"dialect = {self.dialect!r}: expected one of {', '.join(DIALECTS)}")
+        _check_dialect(self)
+
+    @property
+    def evorobotpy2(self) -> bool:
+        """Whether the file is evorobotpy2's ([EXP], [ALGO], [POLICY])."""
+        return self.dialect == EVOROBOTPY2
 
     def to_ini(self) -> str:
-        """This config as .ini text that `parse_config` reads back to an equal Config.
+        """This config as .ini text of its dialect that `parse_config` reads back to an equal Config.
 
-        Keys use evorobotpy's spelling (noiseStdDev, sampleSize) and every evorobotpy key is
-        written; evoseed's own keys only when they differ from their defaults, so that the copy
-        of an evorobotpy-compatible config stays readable by evorobotpy.
+        Keys use the platform's spelling (noiseStdDev, sampleSize; evorobotpy2's episodes, popsize) and every
+        key the platform reads is written; evoseed's own keys only when they differ from their defaults, so
+        that the copy of a platform-compatible config stays readable by that platform.
         """
         lines = [f"; evoseed config, from {_oneline(self.path)}"]
+        sections: dict[str, tuple[list[str], list[str]]] = {name: ([], []) for name in DIALECT_SECTIONS[self.dialect]}
         for section_config in (self.adapt, self.policy):
-            lines += ["", f"[{section_config.SECTION}]"]
-            own = []
             for f in fields(section_config):
+                where = spelling(type(section_config), f, self.dialect, self.adapt.algo)
+                if where is None:
+                    continue
                 value = getattr(section_config, f.name)
-                line = f"{_ini_name(f)} = {_format_value(value)}"
+                if f.name == "algo" and self.evorobotpy2:
+                    value = V2_ALGO_NAMES.get(value, value)
+                line = f"{where[1]} = {_format_value(value)}"
+                platform, own = sections[where[0]]
                 if not f.metadata["evoseed_only"]:
-                    lines.append(line)
-                elif value != f.default:
+                    platform.append(line)
+                elif value != dialect_default(f, self.dialect):
                     own.append(line)
+        for name, (platform, own) in sections.items():
+            lines += ["", f"[{name}]", *platform]
             if own:
-                lines += ["; evoseed's own keys (evorobotpy does not know them)", *own]
+                lines += [f"; evoseed's own keys ({self.dialect} does not know them)", *own]
         return "\n".join(lines) + "\n"
+
+
+def _check_dialect(config: Config) -> None:
+    """A key the config's platform does not read holds that platform's value (it is then what the platform
+    does: evorobotpy2 never evaluates the centroid), and evorobotpy's stricter rules hold in its files."""
+    for section_config in (config.adapt, config.policy):
+        for f in fields(section_config):
+            value = getattr(section_config, f.name)
+            where = spelling(type(section_config), f, config.dialect, config.adapt.algo)
+            if where is None and value != dialect_default(f, config.dialect):
+                raise _fail(f"{config.path}: {_ini_name(f)} = {value!r}: not a key of {config.dialect}'s files "
+                            f"(there it is always {dialect_default(f, config.dialect)!r})")
+            rule1 = f.metadata["rule1"]
+            problem = rule1.problem(value) if rule1 is not None and config.dialect == EVOROBOTPY else None
+            if problem:
+                raise _fail(f"{config.path}: [{where[0]}] {where[1]} = {value!r}: {problem}")
+    policy = config.policy
+    if config.dialect == EVOROBOTPY and policy.nlayers > 1 and policy.architecture == ARCH_FEED_FORWARD \
+            and policy.nhiddens > 0:  # evorobotpy2's evonet builds these layers, evorobotpy's none (docs/networks.md)
+        raise _fail(f"{config.path}: [POLICY] nlayers = {policy.nlayers}: not supported by evoseed with architecture "
+                    f"= 0 and nhiddens = {policy.nhiddens} (evorobotpy's lib/evonet.cpp initNetArchitecture builds "
+                    f"no connection block for a feed-forward network with nlayers > 1, so its outputs stay 0; "
+                    f"supported: 1; evorobotpy2's [EXP] files have them)")
 
 
 def _format_value(value: Any) -> str:
@@ -365,7 +488,7 @@ def load_config(path: str | os.PathLike[str]) -> Config:
 
 
 def parse_config(text: str, source: str = "<string>") -> Config:
-    """Parse and validate .ini `text`; `source` names it in messages and becomes `Config.path`."""
+    """Parse and validate .ini `text` of either dialect; `source` names it in messages and becomes `Config.path`."""
     where = _oneline(str(source))
     parser = configparser.ConfigParser(interpolation=None, default_section=_NO_DEFAULT_SECTION)
     text = text.replace("\r\n", "\n").replace("\r", "\n")  # universal newlines, as for files
@@ -374,37 +497,100 @@ def parse_config(text: str, source: str = "<string>") -> Config:
     except configparser.Error as err:
         raise _fail(f"{where}: invalid ini syntax: {_syntax_problem(err, text)}") from None
 
-    known = [cls.SECTION for cls in _SECTIONS]
-    for section in parser.sections():
-        if section == IGNORED_SECTION:  # evorobotpy never reads it either (docs/evorobotpy_policy.md 1)
-            continue
-        if section not in known:
-            raise _fail(f"{where}: unknown section [{section}] (expected [ADAPT] and [POLICY]"
-                        f"{_section_hint(section, known)})")
-    if not parser.has_section("ADAPT"):
-        raise _fail(f"{where}: missing section [ADAPT] (it must at least set environment)")
-
+    dialect = _dialect_of(parser, where)
+    algo = _v2_algo(parser, where) if dialect == EVOROBOTPY2 else "Salimans"
+    values = _read_sections(parser, dialect, algo, where)
     parts = []
     for cls in _SECTIONS:
-        values = _read_section(parser, cls, where) if parser.has_section(cls.SECTION) else {}
         try:
-            parts.append(cls(**values))
+            parts.append(cls(**values[cls]))
         except ConfigError as err:  # cross-field checks
             raise _fail(f"{where}: {err}") from None
     adapt, policy = parts
-    _check_saveeachg_order(parser, adapt, where)
-    _check_evorobotpy_layers(policy, where)
-    return Config(adapt=adapt, policy=policy, path=str(source))
+    if dialect == EVOROBOTPY:
+        _check_saveeachg_order(parser, adapt, where)
+    return Config(adapt=adapt, policy=policy, path=str(source), dialect=dialect)
 
 
-def _check_evorobotpy_layers(policy: PolicyConfig, where: str) -> None:
-    """evorobotpy's lib/evonet.cpp (unlike evorobotpy2's) builds no connection block for a feed-forward network
-    with hidden units and nlayers > 1, so its outputs stay 0: refused in an evorobotpy ([ADAPT]) file."""
-    if policy.nlayers > 1 and policy.architecture == ARCH_FEED_FORWARD and policy.nhiddens > 0:
-        raise _fail(f"{where}: [POLICY] nlayers = {policy.nlayers}: not supported by evoseed with architecture = 0 and "
-                    f"nhiddens = {policy.nhiddens} (evorobotpy's lib/evonet.cpp initNetArchitecture builds no "
-                    f"connection block for a feed-forward network with nlayers > 1, so its outputs stay 0; "
-                    f"supported: 1)")
+def _dialect_of(parser: configparser.ConfigParser, where: str) -> str:
+    """evorobotpy2 for a file with [EXP], evorobotpy for one with [ADAPT]; a ConfigError for an unknown or
+    mixed section, or neither."""
+    sections = [s for s in parser.sections() if s != IGNORED_SECTION]  # evorobotpy never reads [TASK] either
+    if "EXP" in sections and "ADAPT" in sections:
+        raise _fail(f"{where}: both [ADAPT] (evorobotpy's files) and [EXP] (evorobotpy2's): a file is written in "
+                    f"one dialect (docs/config_keys.md)")
+    dialect = EVOROBOTPY2 if "EXP" in sections else EVOROBOTPY
+    known = list(DIALECT_SECTIONS[dialect])
+    for section in sections:
+        if section not in known:
+            expected = ", ".join(f"[{k}]" for k in known[:-1]) + f" and [{known[-1]}]"
+            other = EVOROBOTPY if dialect == EVOROBOTPY2 else EVOROBOTPY2
+            hint = (f"; [{section}] belongs to {other}'s files" if section in DIALECT_SECTIONS[other]
+                    else _section_hint(section, known))
+            raise _fail(f"{where}: unknown section [{section}] (expected {expected}{hint})")
+    required = _REQUIRED_SECTION[dialect]
+    if not parser.has_section(required):
+        raise _fail(f"{where}: missing section [{required}] (it must at least set environment; evorobotpy's files "
+                    f"start with [ADAPT], evorobotpy2's with [EXP])")
+    return dialect
+
+
+def _v2_algo(parser: configparser.ConfigParser, where: str) -> str:
+    """evoseed's name of an evorobotpy2 file's ``[EXP] algo`` (its [ALGO] keys depend on it)."""
+    raw = parser.get("EXP", "algo", raw=True, fallback="OpenAI-ES")
+    by_v2 = {V2_ALGO_NAMES.get(name, name): name for name in ALGOS}
+    if raw in by_v2:
+        return by_v2[raw]
+    listing = ", ".join(by_v2)
+    why = (f"not supported by evoseed yet (supported: {listing})" if raw in _EVOROBOTPY2_ALGOS
+           else f"expected one of {listing}")
+    raise _fail(f"{where}: [EXP] algo = {raw!r}: {why}")
+
+
+def _keys_of(dialect: str, algo: str) -> dict[tuple[str, str], tuple[type, dataclasses.Field]]:
+    """(section, lowercased key) -> (section class, field), for the files of `dialect` (and its `algo`)."""
+    out = {}
+    for cls in _SECTIONS:
+        for f in fields(cls):
+            where = spelling(cls, f, dialect, algo)
+            if where is not None:
+                out[(where[0], where[1].lower())] = (cls, f)
+    return out
+
+
+def _read_sections(parser: configparser.ConfigParser, dialect: str, algo: str,
+                   where: str) -> dict[type, dict[str, Any]]:
+    """The typed, checked values of every key of the file by section class and field name, with the dialect's
+    defaults for the keys it does not set."""
+    table = _keys_of(dialect, algo)
+    values: dict[type, dict[str, Any]] = {cls: {} for cls in _SECTIONS}
+    for section in parser.sections():
+        if section == IGNORED_SECTION:
+            continue
+        for key, raw in parser.items(section, raw=True):
+            if (section, key) not in table:
+                raise _fail(f"{where}: {_unknown_key(table, section, key, dialect, algo)}")
+            cls, f = table[(section, key)]
+            name = spelling(cls, f, dialect, algo)[1]
+            rule = f.metadata["rule"] if dialect == EVOROBOTPY2 else f.metadata["rule1"] or f.metadata["rule"]
+            value = raw if f.name == "algo" and dialect == EVOROBOTPY2 else _parse_value(f.type, raw)
+            problem = f"expected {rule.allowed}" if value is None else rule.problem(value)
+            if f.name == "algo" and dialect == EVOROBOTPY2:
+                value, problem = algo, None  # checked by _v2_algo
+            if problem:
+                raise _fail(f"{where}: [{section}] {name} = {raw!r}: {problem}")
+            values[cls][f.name] = value
+    for (section, _), (cls, f) in table.items():
+        if f.name in values[cls]:
+            continue
+        if f.default is dataclasses.MISSING:
+            raise _fail(f"{where}: missing key [{section}] {spelling(cls, f, dialect, algo)[1]} "
+                        f"(required: {f.metadata['rule'].allowed})")
+    for cls in _SECTIONS:
+        for f in fields(cls):
+            if f.name not in values[cls] and f.default is not dataclasses.MISSING:
+                values[cls][f.name] = dialect_default(f, dialect)
+    return values
 
 
 def _check_saveeachg_order(parser: configparser.ConfigParser, adapt: AdaptConfig, where: str) -> None:
@@ -417,27 +603,6 @@ def _check_saveeachg_order(parser: configparser.ConfigParser, adapt: AdaptConfig
         raise _fail(f"{where}: [ADAPT] saveeachg = {adapt.saveeachg}: not supported by evoseed when fromgeneration "
                     f"follows it (evorobotpy's bin/es.py reads fromgeneration into saveeachg, which makes it "
                     f"{adapt.fromgeneration}); put fromgeneration first or leave it out")
-
-
-def _read_section(parser: configparser.ConfigParser, cls: type, where: str) -> dict[str, Any]:
-    """The typed, checked values of section `cls.SECTION`, by field name."""
-    by_key = {_ini_name(f).lower(): f for f in fields(cls)}
-    values: dict[str, Any] = {}
-    for key, raw in parser.items(cls.SECTION, raw=True):
-        f = by_key.get(key)
-        if f is None:
-            raise _fail(f"{where}: {_unknown_key(cls, key)}")
-        rule = f.metadata["rule"]
-        value = _parse_value(f.type, raw)
-        problem = f"expected {rule.allowed}" if value is None else rule.problem(value)
-        if problem:
-            raise _fail(f"{where}: [{cls.SECTION}] {_ini_name(f)} = {raw!r}: {problem}")
-        values[f.name] = value
-    for f in fields(cls):
-        if f.name not in values and f.default is dataclasses.MISSING:
-            raise _fail(f"{where}: missing key [{cls.SECTION}] {_ini_name(f)} "
-                        f"(required: {f.metadata['rule'].allowed})")
-    return values
 
 
 def _parse_value(kind: type, raw: str) -> Any:
@@ -457,20 +622,25 @@ def _parse_value(kind: type, raw: str) -> Any:
     return None
 
 
-def _unknown_key(cls: type, key: str) -> str:
-    """The message for an unknown key of section `cls`, with the closest known key if any."""
-    names = [_ini_name(f) for f in fields(cls)]
+def _unknown_key(table: dict, section: str, key: str, dialect: str, algo: str) -> str:
+    """The message for an unknown key of `section` in a file of `dialect` (`table`: :func:`_keys_of`), with the
+    section it belongs in, or the closest known key, if any."""
+    names = [spelling(cls, f, dialect, algo)[1] for (sec, _), (cls, f) in table.items() if sec == section]
     shown = key if key and key.isprintable() and " " not in key else repr(key)
-    message = f"unknown key [{cls.SECTION}] {_clip(shown)}"
-    for other in _SECTIONS:
-        if other is not cls and key in {_ini_name(f).lower() for f in fields(other)}:
-            message += f": it belongs in [{other.SECTION}]"
-            break
+    message = f"unknown key [{section}] {_clip(shown)}"
+    elsewhere = [sec for (sec, k) in table if k == key and sec != section]
+    v2_algo = V2_ALGO_NAMES.get(algo, algo)
+    other_algos = {k for name in _V2_ALGO_KEYS for (sec, k) in _keys_of(dialect, name) if sec == "ALGO"}
+    if elsewhere:
+        message += f": it belongs in [{elsewhere[0]}]"
+    elif dialect == EVOROBOTPY2 and section == "ALGO" and key in other_algos:
+        message += f": evorobotpy2's {v2_algo} does not read it"
     else:
         close = difflib.get_close_matches(key, [n.lower() for n in names], n=1)
         if close:
             message += f": did you mean {names[[n.lower() for n in names].index(close[0])]}?"
-    return f"{message} (known keys: {', '.join(names)})"
+    scope = f" with algo = {v2_algo}" if dialect == EVOROBOTPY2 and section == "ALGO" else ""
+    return f"{message} (known keys{scope}: {', '.join(names)})"
 
 
 def _section_hint(section: str, known: list[str]) -> str:
