@@ -66,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--overwrite", action="store_true",
                        help="replace the files of an earlier run of the same seed in the output folder")
 
+    _add_es_parser(commands)
+
     plot = commands.add_parser("plot", help="learning curves and a summary table from statS*.npy files")
     plot.add_argument("-d", "--outdir", required=True, nargs="+",
                       help="folder with statS<seed>.npy files; more folders of the same task are drawn beside it")
@@ -89,6 +91,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     _add_bench_parsers(commands)
     return parser
+
+
+def _add_es_parser(commands) -> None:
+    """``evoseed es``: evorobotpy2's ``bin/es.py`` command line, its flags with their meanings (docs/evorobotpy2.md),
+    and a few of ``train``'s own options."""
+    es = commands.add_parser("es", help="evorobotpy2's es.py: evolve, or post-evaluate with -p -g, in the experiment "
+                                        "folder", description="evorobotpy2's bin/es.py command line: replace "
+                                        "'python ../bin/es.py' by 'evoseed es'.")
+    es.add_argument("-f", "--fileini", default="", help="the .ini file (either dialect)")
+    es.add_argument("-s", "--seed", type=_nonnegative_int, default=1, help="the seed (default 1; 0 evolves nothing)")
+    es.add_argument("-n", "--nreplications", type=_positive_int, default=1,
+                    help="replications, one after the other: seed, seed+1, ... (default 1)")
+    es.add_argument("-w", "--workers", type=_positive_int, default=1, help="MPI processes (default 1)")
+    es.add_argument("-p", "--postevaluate", action="store_true", help="post-evaluate the agent of -g")
+    es.add_argument("-g", "--genofile", default=None, help="the genotype file, in the -o folder (e.g. bestgS1.npy)")
+    es.add_argument("-d", "--displayneurons", action="store_true",
+                    help="evorobotpy2 shows the neurons' activations during -p: evoseed has no such display")
+    es.add_argument("-o", "--folder", default=".", help="the folder of the output files (default: the current one)")
+    es.add_argument("--maxmsteps", type=float, default=None, help="evoseed's: override the config's maxmsteps")
+    es.add_argument("--max-generations", type=_positive_int, default=None,
+                    help="evoseed's: also stop after this many generations")
+    es.add_argument("-q", "--quiet", action="store_true", help="evoseed's: no per-generation lines")
+    es.add_argument("--overwrite", action="store_true",
+                    help="evoseed's: replace the files of an earlier run of the same seed in the folder")
 
 
 #: ``evoseed bench WHAT``: what each benchmark measures
@@ -156,7 +182,7 @@ def run() -> None:
     the launcher can name it should it die.
     """
     argv = sys.argv[1:]
-    training = argv[:1] == ["train"]
+    training = argv[:1] in (["train"], ["es"])
     if training:
         from evoseed.launch.job_report import register_rank
         from evoseed.signals import catch_early
@@ -191,6 +217,8 @@ def main(argv: list[str] | None = None) -> int:
                           as_json=args.json)
         elif args.command == "train":
             return _train(args, argv)
+        elif args.command == "es":
+            return _es(args, argv)
         elif args.command == "plot":
             import json
 
@@ -351,6 +379,33 @@ def _train(args, argv: list[str]) -> int:
           maxmsteps=args.maxmsteps, max_generations=args.max_generations, resume=args.resume is not None,
           overwrite=args.overwrite)
     return 0
+
+
+def _es(args, argv: list[str]) -> int:
+    """``evoseed es``: evorobotpy2's bin/es.py. Evolution is ``train`` with the output in ``-o`` (the ranks of
+    ``-w N`` run ``evoseed es`` again, under mpiexec); ``-p`` is ``test`` of the ``-g`` file of that folder (evorobotpy2's
+    bin/evoalgo.py ``test`` joins them), on the config's post-evaluation episodes."""
+    if not args.fileini:
+        raise EvoseedError("es: give the .ini file with -f FILE (as evorobotpy2's es.py)")
+    if args.postevaluate:
+        if args.genofile is None:
+            raise EvoseedError("es -p: give the genotype with -g FILE (a file of the -o folder, e.g. bestgS1.npy)")
+        if args.displayneurons:
+            print("evoseed: -d: evoseed has no neuron display; the episodes run without it "
+                  "(evoseed render draws an episode)", file=sys.stderr)
+        from evoseed.postevaluate import test_genotype
+
+        test_genotype(args.fileini, str(Path(args.folder) / args.genofile), seed=args.seed)
+        return 0
+    if args.genofile is not None or args.displayneurons:
+        raise EvoseedError(f"es: {'-g' if args.genofile is not None else '-d'} goes with -p (post-evaluation)")
+    if args.seed == 0:
+        raise EvoseedError("es -s 0: evorobotpy2's es.py evolves nothing with seed 0; give -s 1 or more")
+    train_args = argparse.Namespace(config=args.fileini, seed=args.seed, replications=args.nreplications,
+                                    workers=args.workers, outdir=args.folder, maxmsteps=args.maxmsteps,
+                                    max_generations=args.max_generations, quiet=args.quiet, overwrite=args.overwrite,
+                                    resume=None)
+    return _train(train_args, argv)
 
 
 if __name__ == "__main__":

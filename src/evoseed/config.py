@@ -156,17 +156,18 @@ DIALECTS = (EVOROBOTPY, EVOROBOTPY2)
 _SAME = object()  # a key's evorobotpy2 spelling or default is its evorobotpy one
 
 
-def _key(default: Any = dataclasses.MISSING, rule: _Rule | None = None, *, ini: str | None = None,
+def _key(default: Any = dataclasses.MISSING, rule: _Rule | None = None, *, doc: str, ini: str | None = None,
          v1: bool = True, v2: str | None | object = _SAME, default2: Any = _SAME, rule1: _Rule | None = None,
          evoseed_only: bool = False, resumable: bool = False) -> Any:
-    """A config field: evorobotpy's `default`, the `rule` for its values, its spelling in evorobotpy's files
+    """A config field: evorobotpy's `default`, the `rule` for its values, what it means (`doc`), its spelling in evorobotpy's files
     when it differs from the field name (`ini`), whether evorobotpy reads it (`v1`), its spelling in
     evorobotpy2's files (`v2`: "SECTION name", or "name" in the class's evorobotpy2 section; None when
     evorobotpy2 does not read it), evorobotpy2's default when it differs (`default2`), a stricter rule for
     evorobotpy's files (`rule1`), whether it is evoseed's own key (read in both dialects, unknown to both
     platforms), and whether it may change when a run is resumed (it does not alter the trajectory)."""
     assert rule is not None
-    return field(default=default, metadata={"rule": rule, "ini": ini, "v1": v1, "v2": v2, "default2": default2,
+    return field(default=default, metadata={"rule": rule, "doc": doc, "ini": ini, "v1": v1, "v2": v2,
+                                            "default2": default2,
                                             "rule1": rule1, "evoseed_only": evoseed_only,
                                             "resumable": resumable})
 
@@ -252,30 +253,36 @@ class AdaptConfig:
     SECTION: ClassVar[str] = "ADAPT"
     SECTION2: ClassVar[str] = "ALGO"
 
-    environment: str = _key(rule=_ENVIRONMENT, v2="EXP environment")  # required, no default
-    maxmsteps: float = _key(1.0, _MAXMSTEPS, resumable=True)      # budget in millions of steps
-    stepsize: float = _key(0.01, _above(0))                       # Adam learning rate
-    noise_std: float = _key(0.02, _above(0), ini="noiseStdDev")   # perturbation std (evorobotpy2's SSS: mutation)
-    sample_size: int = _key(20, _at_least(1), ini="sampleSize")   # OpenAI-ES: pairs; the others: lambda (SSS2: popsize)
-    wdecay: int = _key(0, _FLAG)                                  # weight decay
-    sameenvcond: int = _key(0, _FLAG, v2=None)                    # same episode seeds for all
-    symseed: int = _key(0, _FLAG, v1=False, default2=1)           # a pair's two candidates meet the same episodes
-    evalcenter: int = _key(1, _FLAG, ini="evalCenter", v2=None, default2=0,  # also evaluate the centre
-                           rule1=_default_only(1, lambda v: v == 0))
-    saveeach: int = _key(60, _at_least(0), resumable=True)        # minutes between saves
+    environment: str = _key(rule=_ENVIRONMENT, v2="EXP environment",
+                            doc="the task (required): docs/config_keys.md")
+    maxmsteps: float = _key(1.0, _MAXMSTEPS, resumable=True, doc="budget, millions of steps")
+    stepsize: float = _key(0.01, _above(0), doc="Adam learning rate")
+    noise_std: float = _key(0.02, _above(0), ini="noiseStdDev", doc="perturbation std (evorobotpy2's SSS: mutation)")
+    sample_size: int = _key(20, _at_least(1), ini="sampleSize",
+                            doc="OpenAI-ES: antithetic pairs; the others: lambda (evorobotpy2's SSS: popsize)")
+    wdecay: int = _key(0, _FLAG, doc="1: weight decay 0.005 centroid")
+    sameenvcond: int = _key(0, _FLAG, v2=None, doc="all candidates meet the same episodes")
+    symseed: int = _key(0, _FLAG, v1=False, default2=1, doc="a pair's two candidates meet the same episodes")
+    evalcenter: int = _key(1, _FLAG, ini="evalCenter", v2=None, default2=0, rule1=_default_only(1, lambda v: v == 0),
+                           doc="also evaluate the centroid each generation (evorobotpy2 never does)")
+    saveeach: int = _key(60, _at_least(0), resumable=True, doc="minutes between saves")
     # fromgeneration comes first: es.py reads it into saveeachg, so to_ini's copy must not end with it
-    fromgeneration: int = _key(0, _default_only(0, lambda v: v > 0), v2=None)    # restart from gen n
-    saveeachg: int = _key(0, _at_least(0), v2=None, resumable=True)  # S<seed>G<gen>*.npy each n gens
-    nrobots: int = _key(1, _one_of({1: ""}, evorobotpy=lambda v: v > 1), v2="POLICY nrobots")
-    heterogeneous: int = _key(0, _one_of({0: ""}, evorobotpy={1}), v2="POLICY heterogeneous")
-    algo: str = _key("Salimans", _one_of(ALGOS, evorobotpy=_EVOROBOTPY_ALGOS), v2="EXP algo")
+    fromgeneration: int = _key(0, _default_only(0, lambda v: v > 0), v2=None, doc="evorobotpy's restart (broken there): 0 only")
+    saveeachg: int = _key(0, _at_least(0), v2=None, resumable=True, doc="S<seed>G<gen>*.npy every n generations")
+    nrobots: int = _key(1, _one_of({1: ""}, evorobotpy=lambda v: v > 1), v2="POLICY nrobots",
+                        doc="networks run at once (the multi-robot tasks)")
+    heterogeneous: int = _key(0, _one_of({0: ""}, evorobotpy={1}), v2="POLICY heterogeneous",
+                              doc="whether those networks have their own parameters")
+    algo: str = _key("Salimans", _one_of(ALGOS, evorobotpy=_EVOROBOTPY_ALGOS), v2="EXP algo",
+                     doc="the strategy: Salimans (evorobotpy2: OpenAI-ES), SSS, CMAES, xNES, sNES")
     # evoseed's own keys (neither platform knows them):
-    checkpointeach: int = _key(10, _at_least(1), evoseed_only=True, resumable=True)  # gens a checkpoint
-    noise_mode: str = _key("auto", _one_of({"auto": "", "shared": "", "reduce": ""}),
-                           evoseed_only=True)
-    checksumeach: int = _key(10, _at_least(1), evoseed_only=True, resumable=True)    # gens a checksum
-    split: str = _key("auto", _one_of({"auto": "", "dynamic": ""}), evoseed_only=True)  # how work is shared out
-    normfrom: str = _key("all", _one_of(NORM_SOURCES), evoseed_only=True, default2="test")  # normalize's episodes
+    checkpointeach: int = _key(10, _at_least(1), evoseed_only=True, resumable=True, doc="generations between checkpoints")
+    noise_mode: str = _key("auto", _one_of({"auto": "", "shared": "", "reduce": ""}), evoseed_only=True,
+                           doc="shared: each rank builds all noise; reduce: its own, summed")
+    checksumeach: int = _key(10, _at_least(1), evoseed_only=True, resumable=True, doc="generations between cross-rank checks")
+    split: str = _key("auto", _one_of({"auto": "", "dynamic": ""}), evoseed_only=True, doc="how episodes are shared out")
+    normfrom: str = _key("all", _one_of(NORM_SOURCES), evoseed_only=True, default2="test",
+                         doc="the episodes normalize learns from: all 1% or the test's")
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -302,23 +309,24 @@ class PolicyConfig:
     SECTION: ClassVar[str] = "POLICY"
     SECTION2: ClassVar[str] = "POLICY"
 
-    ntrials: int = _key(1, _at_least(1), v2="episodes")           # episodes an evaluation
-    nttrials: int = _key(0, _at_least(0), v2="pepisodes", default2=1)  # episodes a post-evaluation
-    maxsteps: int = _key(1000, _at_least(1))                      # steps an episode
-    nhiddens: int = _key(50, _at_least(0))                        # hidden units (a layer)
-    nhiddens2: int = _key(0, _at_least(0))                        # the 2nd of nlayers = 2 feed-forward layers
-    nlayers: int = _key(1, _at_least(1))                          # nhiddens x nlayers hidden units
-    bias: int = _key(0, _FLAG)
-    out_type: int = _key(2, _one_of(OUTPUT_NAMES))                # output activation
-    nbins: int = _key(1, _NBINS)                                  # output units an action
-    afunction: int = _key(2, _one_of(OUTPUT_NAMES))  # 4: binary hidden units (lib/evonet.cpp, neuron type 4)
-    architecture: int = _key(0, _one_of(ARCHITECTURE_NAMES))
-    winit: int = _key(0, _one_of(WINIT_NAMES))                    # initial centroid
-    action_noise: int = _key(0, _one_of({0: "none", 1: "fixed", 2: "evolved"}))  # noise on the actions
-    action_noise_range: float = _key(0.01, _not_below(0))         # its std with action_noise = 1
-    normalize: int = _key(0, _FLAG)                               # running observation normalisation
-    clip: int = _key(0, _FLAG)                                    # clip observations to [-5, 5]
-    wrange: float = _key(1.0, _above(0))                          # winit = 2: uniform in +-wrange
+    ntrials: int = _key(1, _at_least(1), v2="episodes", doc="episodes an evaluation")
+    nttrials: int = _key(0, _at_least(0), v2="pepisodes", default2=1, doc="episodes a post-evaluation")
+    maxsteps: int = _key(1000, _at_least(1), doc="steps an episode")
+    nhiddens: int = _key(50, _at_least(0), doc="hidden units a layer")
+    nhiddens2: int = _key(0, _at_least(0), doc="the 2nd of nlayers = 2 feed-forward layers")
+    nlayers: int = _key(1, _at_least(1), doc="hidden layers: nhiddens x nlayers units (docs/networks.md)")
+    bias: int = _key(0, _FLAG, doc="biases on the hidden and output units")
+    out_type: int = _key(2, _one_of(OUTPUT_NAMES), doc="output activation: 1 logistic, 2 tanh, 3 linear, 4 binary")
+    nbins: int = _key(1, _NBINS, doc="output units an action")
+    afunction: int = _key(2, _one_of(OUTPUT_NAMES), doc="hidden activation: 1 logistic, 2 tanh, 3 linear, 4 binary")
+    architecture: int = _key(0, _one_of(ARCHITECTURE_NAMES),
+                             doc="0 feed-forward, 1 recurrent, 2 fully recurrent, 3 LSTM")
+    winit: int = _key(0, _one_of(WINIT_NAMES), doc="initial centroid")
+    action_noise: int = _key(0, _one_of({0: "none", 1: "fixed", 2: "evolved"}), doc="noise on the actions")
+    action_noise_range: float = _key(0.01, _not_below(0), doc="its std with action_noise = 1")
+    normalize: int = _key(0, _FLAG, doc="running observation normalisation")
+    clip: int = _key(0, _FLAG, doc="clip observations to [-5, 5]")
+    wrange: float = _key(1.0, _above(0), doc="winit = 2: uniform in +-wrange")
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -682,3 +690,24 @@ def override_budget(config: Config, maxmsteps: float | None) -> Config:
         return dataclasses.replace(config, adapt=dataclasses.replace(config.adapt, maxmsteps=maxmsteps))
     except EvoseedError as err:
         raise ConfigError(f"--maxmsteps {maxmsteps}: {err}") from None
+
+
+def key_table() -> str:
+    """The key table as Markdown (docs/config_keys.md holds it, and a test keeps the two the same): each key's
+    spelling in evorobotpy's and evorobotpy2's files, its type, its defaults, whether it may change on resume
+    and what it means."""
+    rows = ["| evorobotpy | evorobotpy2 | type | default (evorobotpy2's) | resumable | meaning |",
+            "| --- | --- | --- | --- | --- | --- |"]
+    for cls in _SECTIONS:
+        for f in fields(cls):
+            v1 = spelling(cls, f, EVOROBOTPY)
+            main, sss = spelling(cls, f, EVOROBOTPY2, "Salimans"), spelling(cls, f, EVOROBOTPY2, "SSS")
+            v2 = " / ".join(([f"[{main[0]}] {main[1]}"] if main else []) +
+                            ([f"[{sss[0]}] {sss[1]} (SSS)"] if sss and sss != main else []))
+            default = "required" if f.default is dataclasses.MISSING else _format_value(f.default)
+            if f.metadata["default2"] is not _SAME:
+                default += f" ({_format_value(f.metadata['default2'])})"
+            own = " (evoseed's)" if f.metadata["evoseed_only"] else ""
+            rows.append(f"| {f'[{v1[0]}] {v1[1]}' if v1 else '-'} | {v2 or '-'} | {f.type.__name__} | {default} | "
+                        f"{'yes' if f.metadata['resumable'] else ''} | {f.metadata['doc']}{own} |")
+    return "\n".join(rows) + "\n"

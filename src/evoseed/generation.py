@@ -22,6 +22,7 @@ the node's other ranks take its share of chunks (docs/scaling.md section 4).
 from __future__ import annotations
 
 import copy
+import math
 import time
 from typing import Callable
 
@@ -163,11 +164,13 @@ class GenerationStep:
         record = GenerationRecord(
             generation=state.generation, steps=state.steps, best_fitness=state.best_fitness,
             best_generalisation=state.best_gen_fitness, mean_sample_fitness=info["mean_fitness"],
-            centroid_fitness=samples.centroid_fitness, best_sample_fitness=info["best_sample_fitness"],
+            centroid_fitness=math.nan if samples.centroid_fitness is None else samples.centroid_fitness,
+            best_sample_fitness=info["best_sample_fitness"],
             seconds=end - start - carried_out + carried_in, noise_s=times.noise, evaluate_s=times.evaluate,
             wait_s=times.wait, comm_s=times.comm, update_s=update_s,
             idle_share=idle_share(*rank_seconds), nan_fitness=info["nan_count"],
-            generation_steps=state.steps - steps_before, tested=self.tested)
+            generation_steps=state.steps - steps_before, tested=self.tested,
+            weight_size=float(np.mean(np.abs(state.centroid))))
         return record, stopping
 
     # -- the pieces, each as :meth:`run` uses it (a measurement times them one by one) -----------

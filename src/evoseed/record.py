@@ -2,12 +2,13 @@
 ``S<seed>.csv`` row, the terminal line and the ``S<seed>.fit`` summary line.
 
 The layouts are declared once, here: :data:`STAT_FIELDS` is evorobotpy's statS row (6 float64 a
-generation, docs/openai_es.md section 11), :data:`LOG_FIELDS` evoseed's per-generation log (rank
-0's view of the times).
+generation, docs/openai_es.md section 11), :data:`STAT_FIELDS_V2` evorobotpy2's, :data:`LOG_FIELDS`
+evoseed's per-generation log (rank 0's view of the times).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -32,15 +33,18 @@ class GenerationRecord:
     nan_fitness: int  # candidates with a NaN or infinite fitness
     generation_steps: int  # steps of this generation
     tested: bool  # a generalisation test ran this generation
+    weight_size: float = math.nan  # mean |centroid| after the update (evorobotpy2's statS; NaN in older logs)
 
-    def stat_row(self) -> list[float]:
-        return [float(getattr(self, name)) for name in STAT_FIELDS]
+    def stat_row(self, dialect: str = "evorobotpy") -> list[float]:
+        return [float(getattr(self, name)) for name in STAT_LAYOUTS[dialect]]
 
     def log_row(self) -> list[float]:
         return [float(getattr(self, name)) for name in LOG_FIELDS]
 
     @classmethod
     def from_log_row(cls, row) -> GenerationRecord:
+        """The record of a checkpoint's log row (a row of an older log, without the last fields, takes their
+        defaults)."""
         return cls(*(_CONVERT[f.type](v) for f, v in zip(fields(cls), row)))
 
     def csv_line(self) -> str:
@@ -55,8 +59,16 @@ class GenerationRecord:
                 f"sample mean {self.mean_sample_fitness:7.1f} best {self.best_sample_fitness:7.1f} "
                 f"centroid {self.centroid_fitness:7.1f} bestg {bestg:>7} | {self.seconds:6.2f} s {rate}")
 
-    def fit_line(self, seed: int, centroid: np.ndarray, runtime: float) -> str:
-        """evorobotpy's ``S<seed>.fit`` summary line."""
+    def fit_line(self, seed: int, centroid: np.ndarray, runtime: float, dialect: str = "evorobotpy",
+                 budget_steps: int = 0) -> str:
+        """The ``S<seed>.fit`` summary line: evorobotpy's (bin/salimans.py), or evorobotpy2's (bin/openaies.py
+        ``savedata``: the share of the budget done, whole millions of steps, paramsize = mean |centroid|)."""
+        if dialect == "evorobotpy2":
+            return ("Seed %d (%.1f%%) gen %d msteps %d bestfit %.2f bestgfit %.2f bestsam %.2f avgfit %.2f "
+                    "paramsize %.2f \n" % (seed, 100 * self.steps / max(budget_steps, 1), self.generation,
+                                           self.steps // 1000000, self.best_fitness, self.best_generalisation,
+                                           self.best_sample_fitness, self.mean_sample_fitness,
+                                           float(np.average(np.absolute(centroid)))))
         return ("Seed %d gen %d eval %d bestfit %.2f bestgfit %.2f centroid %.2f bestsam %.2f avg %.2f "
                 "weightsize %.2f runtime %.2f\n" % (seed, self.generation, self.steps, self.best_fitness,
                                                     self.best_generalisation, self.centroid_fitness,
@@ -72,9 +84,14 @@ def steps_per_second(steps: int, seconds: float) -> str:
 
 _CONVERT = {"int": int, "float": float, "bool": bool}  # field types, as annotations (strings)
 
-#: evorobotpy's statS row
+#: evorobotpy's statS row (bin/salimans.py)
 STAT_FIELDS = ("steps", "best_fitness", "best_generalisation", "mean_sample_fitness", "centroid_fitness",
                "best_sample_fitness")
+#: evorobotpy2's statS row (bin/openaies.py: steps, bestfit, bestgfit, bfit, avgfit, avecenter)
+STAT_FIELDS_V2 = ("steps", "best_fitness", "best_generalisation", "best_sample_fitness", "mean_sample_fitness",
+                  "weight_size")
+#: the statS row of each config dialect
+STAT_LAYOUTS = {"evorobotpy": STAT_FIELDS, "evorobotpy2": STAT_FIELDS_V2}
 #: every field, in the order of the checkpoint's log array
 LOG_FIELDS = tuple(f.name for f in fields(GenerationRecord))
 #: the columns of ``S<seed>.csv`` (the log less its last two, bookkeeping, fields)
@@ -111,7 +128,8 @@ def csv_text(records: list[GenerationRecord]) -> str:
     return "\n".join([CSV_HEADER] + [r.csv_line() for r in records]) + "\n"
 
 
-def stats_array(records: list[GenerationRecord]) -> np.ndarray:
-    """The statS file's content: a flat float64 vector, 6 values a generation."""
-    return np.asarray([r.stat_row() for r in records], dtype=np.float64).reshape(-1)
+def stats_array(records: list[GenerationRecord], dialect: str = "evorobotpy") -> np.ndarray:
+    """The statS file's content: a flat float64 vector, 6 values a generation, in the layout of the config's
+    dialect (:data:`STAT_LAYOUTS`)."""
+    return np.asarray([r.stat_row(dialect) for r in records], dtype=np.float64).reshape(-1)
 

@@ -108,7 +108,8 @@ class Run:
 
     def save_results(self, runtime: float) -> None:
         norms = None if self.normalisation is None else dict(self.normalisation.norms, centroid=self.current_norm())
-        self.folder.write_results(self.seed, self.es.state, self.records, runtime, norms)
+        self.folder.write_results(self.seed, self.es.state, self.records, runtime, norms, self.config.dialect,
+                                  self.config.adapt.maxsteps_total)
 
     @property
     def finished(self) -> bool:

@@ -31,7 +31,7 @@ Stop = Callable[[], bool] | bool
 @dataclass
 class SampleResults:
     fitness: np.ndarray  # (2B,), candidate order [+eps_0, -eps_0, +eps_1, ...]
-    centroid_fitness: float
+    centroid_fitness: float | None  # None with evalCenter = 0 (evorobotpy2 never evaluates the centroid)
     steps: int
     times: PhaseTimes
     rank_seconds: np.ndarray  # (size,) compute seconds of each rank
@@ -61,6 +61,12 @@ class Evaluator:
         self.task, self.seed, self.comm = task, seed, comm
         self.ntrials, self.nttrials = config.policy.ntrials, config.policy.nttrials
         self.same_conditions = bool(config.adapt.sameenvcond)
+        self.pair_conditions = bool(config.adapt.symseed)  # a pair's two candidates meet the same episodes
+        self.centre = bool(config.adapt.evalcenter)  # the centroid is evaluated after the candidates
+        # normfrom = test: the test's allowance a generation, 1% of a sample phase's candidate episodes
+        # (plan.collecting); set again from each sample phase's candidates
+        self.norm_source = config.adapt.normfrom
+        self.norm_quota = 2 * config.adapt.sample_size * self.ntrials / 100.0
         self.normalize = task.network.normalize
         self.stats_width = 2 * task.ninputs + 1
         self.groups = comm.node_groups()
@@ -125,7 +131,7 @@ class Evaluator:
             params = buffer[:rows + 1]
             params[rows] = candidates.centroid
         table = plan.chunk_starts(self.task, self.seed, candidates.generation, chunk, candidates.pairs, self.ntrials,
-                                  self.same_conditions, starts)
+                                  self.same_conditions, starts, self.pair_conditions)
         built = time.perf_counter() - started
         stream.feed(first_item + lo, params, table, chunk.item_row, chunk.item_condition, item_key=chunk.item_key)
         return built
@@ -168,19 +174,28 @@ class Evaluator:
 
     def _samples(self, candidates, stop: Stop, before) -> SampleResults:
         g, B = candidates.generation, candidates.pairs
+        self.norm_quota = 2 * B * self.ntrials / 100.0
         starts = plan.centroid_starts(self.task, self.seed, g, self.ntrials)
         chunks = self.chunks("samples", B)
-        collect = plan.collecting(self.normalize, self.seed, g, 0, chunks.items)
+        collect = self._collecting(g, 0, chunks.items)
         stream = self._stream(chunks.items, collect)
         phase = run_phase(self.comm, chunks, self.taker,
                           lambda lo, hi: self._feed_samples(stream, candidates, starts, lo, hi),
                           stream, stop, collect, self.stats_width, first=before)
-        return SampleResults(phase.means[:-1], float(phase.means[-1]), phase.steps, phase.times, phase.rank_seconds,
+        fitness, centroid = self._split_centroid(phase.means)
+        return SampleResults(fitness, centroid, phase.steps, phase.times, phase.rank_seconds,
                              phase.stop, phase.stats, self._pairs_here(chunks, phase.done, B, chunks.items))
+
+    def _collecting(self, generation: int, phase: int, items: int) -> np.ndarray | None:
+        return plan.collecting(self.normalize, self.seed, generation, phase, items, self.norm_source, self.norm_quota)
+
+    def _split_centroid(self, means: np.ndarray) -> tuple[np.ndarray, float | None]:
+        """The candidates' fitness and the centroid's (None with ``evalCenter = 0``) of a sample phase's means."""
+        return (means[:-1], float(means[-1])) if self.centre else (means, None)
 
     def _test(self, params_n: np.ndarray, generation: int, stop: Stop, before) -> TestResults:
         chunks = self.chunks("test")
-        collect = plan.collecting(self.normalize, self.seed, generation, 1, self.nttrials)
+        collect = self._collecting(generation, 1, self.nttrials)
         params = np.asarray(params_n, dtype=np.float64)[None, :]
         stream = self._stream(self.nttrials, collect)
         phase = run_phase(self.comm, chunks, self.taker, lambda lo, hi: self._feed_test(stream, params, 0, lo, hi),
@@ -207,7 +222,8 @@ class Evaluator:
         share = phase.later_steps / phase.steps if phase.steps else 1.0
         test = TestResults(float(phase.means[-1]), phase.later_steps, phase.times.scaled(share),
                            phase.rank_seconds * share, no_stats)
-        samples = SampleResults(phase.means[:-2], float(phase.means[-2]), phase.steps, phase.times.scaled(1.0 - share),
+        fitness, centroid = self._split_centroid(phase.means[:-1])
+        samples = SampleResults(fitness, centroid, phase.steps, phase.times.scaled(1.0 - share),
                                 phase.rank_seconds * (1.0 - share), phase.stop, no_stats,
                                 self._pairs_here(chunks, phase.done, B, split))
         return samples, test

@@ -12,12 +12,17 @@ The episodes' starts are pure functions of keys (docs/shared_seed.md section 4):
 - ``sameenvcond = 1``: every candidate and the centroid of generation g meet the conditions keyed
   (seed, EPISODES, g);
 - ``sameenvcond = 0``: candidate (b, sign) meets (seed, EPISODES, g, b, sign), the centroid
-  (seed, EPISODES, g);
+  (seed, EPISODES, g); with ``symseed = 1`` (evorobotpy2's default) both candidates of pair b meet
+  (seed, EPISODES, g, b);
 - the generalisation test always uses (seed, GENERALISATION): the same episodes every generation.
 
-With ``normalize = 1`` each episode feeds the observation statistics with probability
-:data:`COLLECT_SHARE`, as in evorobotpy, but chosen by a keyed draw (seed, NORMALIZE, generation,
-phase) that every rank makes alike.
+``evalCenter = 0`` (evorobotpy2, which never evaluates the centroid) leaves the centroid's items out.
+
+With ``normalize = 1`` and ``normfrom = all`` (evorobotpy) each episode feeds the observation statistics
+with probability :data:`COLLECT_SHARE`, as in evorobotpy, but chosen by a keyed draw (seed, NORMALIZE,
+generation, phase) that every rank makes alike; with ``normfrom = test`` (evorobotpy2's bin/openaies.py)
+only the generalisation test's first episodes do, as many as keep the total at 1% of the samples'
+episodes so far (:func:`test_collecting_count`).
 """
 
 from __future__ import annotations
@@ -48,7 +53,7 @@ def phase_chunks(config, nparams: int, groups: list[list[int]], pairs: int | Non
     pairs = config.adapt.sample_size if pairs is None else pairs
     ntrials = config.policy.ntrials
     max_chunk = (chunk_genotypes(nparams) - 4) * ntrials
-    items = (2 * pairs + 1) * ntrials
+    items = (2 * pairs + config.adapt.evalcenter) * ntrials
     return (PhaseChunks(items, groups, max_chunk=max_chunk, align=2 * ntrials,
                         means_of=np.arange(0, items + 1, ntrials)),  # each candidate's, then the centroid's
             PhaseChunks(config.policy.nttrials, groups))
@@ -119,19 +124,47 @@ def test_starts(task, seed: int, episodes: int) -> np.ndarray:
 
 
 def chunk_starts(task, seed: int, generation: int, plan: SamplePlan, pairs: int, episodes: int,
-                 same_conditions: bool, centroid: np.ndarray) -> np.ndarray:
+                 same_conditions: bool, centroid: np.ndarray, pair_conditions: bool = False) -> np.ndarray:
     """The episode starts of genotypes plan.first .. plan.last, one genotype's E after another's
-    (``sameenvcond = 1``: the centroid's E, which every genotype meets)."""
+    (``sameenvcond = 1``: the centroid's E, which every genotype meets; ``pair_conditions``, symseed = 1: a
+    pair's two candidates meet the same E)."""
     if same_conditions:
         return centroid
-    return np.concatenate([
-        task.episode_conditions(seed, keys.EPISODES, generation, c // 2, c % 2, episodes=episodes)
-        if c < 2 * pairs else centroid for c in range(plan.first, plan.last + 1)])
+
+    def starts(c: int) -> np.ndarray:
+        if c >= 2 * pairs:
+            return centroid
+        sign = () if pair_conditions else (c % 2,)
+        return task.episode_conditions(seed, keys.EPISODES, generation, c // 2, *sign, episodes=episodes)
+
+    return np.concatenate([starts(c) for c in range(plan.first, plan.last + 1)])
 
 
-def collecting(normalize: bool, seed: int, generation: int, phase: int, items: int) -> np.ndarray | None:
+def test_collecting_count(generation: int, quota: float, nttrials: int) -> int:
+    """How many of generation ``generation``'s generalisation episodes (the first ones) feed the observation
+    statistics with ``normfrom = test``: evorobotpy2's bin/openaies.py raises a float allowance by ``quota``
+    (1% of a generation's sample episodes) each generation and collects in the test's episodes while the
+    episodes collected so far are fewer than the allowance. Its float sum, step by step."""
+    allowance, collected, now = 0.0, 0, 0
+    for _ in range(generation):
+        allowance += quota
+        now = 0
+        while now < nttrials and collected + now < allowance:
+            now += 1
+        collected += now
+    return now
+
+
+def collecting(normalize: bool, seed: int, generation: int, phase: int, items: int,
+               source: str = "all", quota: float = 0.0) -> np.ndarray | None:
     """Which of a phase's items feed the observation statistics (None without ``normalize``); ``phase``
-    0 for the samples, 1 for the generalisation test."""
+    0 for the samples, 1 for the generalisation test; ``source``: ``normfrom`` (module docstring), ``quota``
+    its allowance a generation."""
     if not normalize:
         return None
+    if source == "test":
+        flags = np.zeros(items, dtype=np.bool_)
+        if phase == 1:
+            flags[:test_collecting_count(generation, quota, items)] = True
+        return flags
     return keys.keyed_rng(seed, keys.NORMALIZE, generation, phase).random(items) < COLLECT_SHARE

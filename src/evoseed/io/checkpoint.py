@@ -87,6 +87,9 @@ def load_checkpoint(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
     for name in ("m", "v", "best_params", "best_gen_params"):
         if name in arrays and arrays[name].shape != n:
             raise bad(f"{name} has shape {arrays[name].shape}, the centroid {n}")
+    if arrays["log"].ndim == 2 and arrays["log"].shape[1] == len(LOG_FIELDS) - 1:  # before weight_size was logged
+        log = arrays["log"]
+        arrays["log"] = np.concatenate([log, np.full((len(log), 1), np.nan)], axis=1)
     if arrays["log"].ndim != 2 or arrays["log"].shape[1] != len(LOG_FIELDS):
         raise bad(f"log has shape {arrays['log'].shape}, expected (generations, {len(LOG_FIELDS)})")
     return meta, arrays
@@ -94,7 +97,7 @@ def load_checkpoint(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
 
 def run_changing_differences(old: Config, new: Config) -> list[str]:
     """``[SECTION] key: old -> new`` for every key that differs and may not change on resume."""
-    out = []
+    out = [] if old.dialect == new.dialect else [f"the file's dialect: {old.dialect} -> {new.dialect}"]
     for section, cls in (("ADAPT", AdaptConfig), ("POLICY", PolicyConfig)):
         a, b = getattr(old, section.lower()), getattr(new, section.lower())
         for f in fields(cls):

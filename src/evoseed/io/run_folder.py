@@ -108,10 +108,12 @@ class RunFolder:
     # -- results and checkpoints ---------------------------------------------------------------
 
     def write_results(self, seed: int, state, records: list[GenerationRecord], runtime: float,
-                      norms: dict[str, np.ndarray] | None = None) -> None:
+                      norms: dict[str, np.ndarray] | None = None, dialect: str = "evorobotpy",
+                      budget_steps: int = 0) -> None:
         """evorobotpy's files of seed ``seed`` and the log, each written atomically. With ``norms``
         (``normalize = 1``) each genotype is followed by the [mean, std] it was evaluated with, as
-        evorobotpy stores it (the centroid's: its generation's)."""
+        evorobotpy stores it (the centroid's: its generation's); ``dialect``: the config's, whose statS and
+        ``.fit`` layouts are written (evoseed.record)."""
         d = self.path
 
         def genotype(name, params):
@@ -124,10 +126,11 @@ class RunFolder:
         if state.best_gen_params is not None:
             save_npy_atomic(d / f"bestgS{seed}.npy", genotype("best_gen", state.best_gen_params))
         save_npy_atomic(d / f"centroidS{seed}.npy", genotype("centroid", state.centroid))
-        save_npy_atomic(d / f"statS{seed}.npy", stats_array(records))
+        save_npy_atomic(d / f"statS{seed}.npy", stats_array(records, dialect))
         write_text_atomic(d / f"S{seed}.csv", csv_text(records))
         if records:
-            write_text_atomic(d / f"S{seed}.fit", records[-1].fit_line(seed, state.centroid, runtime))
+            write_text_atomic(d / f"S{seed}.fit", records[-1].fit_line(seed, state.centroid, runtime, dialect,
+                                                                              budget_steps))
 
     def write_generation(self, seed: int, state, norm: np.ndarray | None = None) -> None:
         """evorobotpy's ``saveeachg`` files of the generation ``state`` has just completed (bin/salimans.py,
