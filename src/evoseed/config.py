@@ -393,6 +393,16 @@ class Config:
             raise _fail(f"dialect = {self.dialect!r}: expected one of {', '.join(DIALECTS)}")
         _check_dialect(self)
 
+    def key(self, name: str) -> str:
+        """How field ``name`` is spelled in this config's file, for messages: ``[ADAPT] environment`` in an
+        evorobotpy file, ``[EXP] environment`` in an evorobotpy2 one."""
+        for cls in _SECTIONS:
+            for f in fields(cls):
+                if f.name == name:
+                    where = spelling(cls, f, self.dialect, self.adapt.algo) or spelling(cls, f, EVOROBOTPY)
+                    return f"[{where[0]}] {where[1]}"
+        raise KeyError(name)
+
     @property
     def evorobotpy2(self) -> bool:
         """Whether the file is evorobotpy2's ([EXP], [ALGO], [POLICY])."""

@@ -89,9 +89,9 @@ def check_memory(config, nparams: int, size: int = 1) -> None:
 
     a = config.adapt
     matrices = STATE_MATRICES.get(a.algo)
-    cause = (f"[ADAPT] algo = {a.algo} keeps {matrices} matrices of {nparams} x {nparams} parameters"
+    cause = (f"{config.key('algo')} = {a.algo} keeps {matrices} matrices of {nparams} x {nparams} parameters"
              if matrices and 8 * matrices * nparams ** 2 > need / 2 else
-             f"[ADAPT] sampleSize = {a.sample_size}: {candidates_per_generation(a) + 1} "
+             f"{config.key('sample_size')} = {a.sample_size}: {candidates_per_generation(a) + 1} "
              f"genotypes x {config.policy.ntrials} episodes a generation")
     each = f" on each of {ranks} ranks" if ranks > 1 else ""
     raise ConfigError(f"{config.path}: the run needs about {_size(need)} of memory{each} ({cause}); this machine "

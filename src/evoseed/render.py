@@ -236,7 +236,7 @@ def render_episodes(config_path, genotype_path, episodes: int = 1, out_file=None
     config = load_config(config_path)
     task = Task(config)
     if not hasattr(task, "variant"):
-        raise RenderError(f"{config_path}: [ADAPT] environment = {task.name!r}: render draws the double-pole "
+        raise RenderError(f"{config_path}: {config.key('environment')} = {task.name!r}: render draws the double-pole "
                           f"tasks only (for Gymnasium tasks use the environment's own render_mode)")
     genotype = task.use_genotype(load_genotype(genotype_path, task.genotype_size, task.genotype_needs()))
     constants = task.variant.constants
