@@ -238,9 +238,9 @@ def _unknown_environment(name: str, err: BaseException) -> str:
         return (f"evorobotpy's C++ task {name} is not part of evoseed (of evorobotpy's C++ tasks it runs the "
                 f"double pole: {', '.join(DOUBLE_POLE_TASKS)})")
 
-    from evoseed.envs.bullet import BULLET_IDS
+    from evoseed.envs.bullet import BULLET_IDS, V5_IDS
 
-    known = list(DOUBLE_POLE_TASKS) + list(BULLET_IDS) + list(gym.registry)
+    known = list(DOUBLE_POLE_TASKS) + list(BULLET_IDS) + list(V5_IDS) + list(gym.registry)
     close = difflib.get_close_matches(name, known, n=1)
     hint = f"; did you mean {close[0]}?" if close else ""
     if isinstance(err, ImportError):

@@ -13,11 +13,14 @@ Install: ``pip install -e ".[bullet]"`` (pybullet 3.2.7, gym 0.23.1 and a setupt
 
 - ``HopperBulletEnv-v0`` (and the four others): evorobotpy's rewards and terminations, what its
   users expect of these names;
+- ``HopperBulletEnv-v5`` (and the four others, :data:`V5_IDS`): evorobotpy2's rewards and terminations
+  (its ``pybullet/gym_locomotion_envs2.py``), over the same stock env (:mod:`evoseed.envs.bullet_v5`);
 - ``pybullet_envs:HopperBulletEnv-v0``: pybullet's stock env, unchanged. This is evoseed's usual
   ``module:Id`` spelling: the id exactly as the module ``pybullet_envs`` registers it.
 
-:func:`make_bullet_env` takes the choice from the spelling; its ``rewards`` argument (``"evorobotpy"``
-or ``"stock"``) overrides it. :func:`is_bullet_id` tells these ten names from any other id.
+:func:`make_bullet_env` takes the choice from the spelling; its ``rewards`` argument (``"evorobotpy"``,
+``"evorobotpy2"`` or ``"stock"``) overrides it. :func:`is_bullet_id` tells these fifteen names from any
+other id.
 
 **evorobotpy's variants** (:data:`VARIANTS`) are our own code over the stock env: the stock step
 runs unchanged (torques, physics, observation, contacts, TimeLimit) and the wrapper recomputes the
@@ -37,8 +40,11 @@ Humanoid     clip(progress, +-1 for steps 1..200) + 1 + feet - 0.1 jal        st
              -0.33 (both), 0 (one), this step's contacts
 ===========  ==============================================================  ============================
 
-(progress = potential after - potential before, jal = joints at limit.) The Humanoid's joints start
-at U(-0.03, 0.03) instead of U(-0.1, 0.1): during the stock reset the robot's generator is replaced
+(progress = potential after - potential before, jal = joints at limit.) evorobotpy2's -v5 rules
+(:data:`V5_VARIANTS`): Hopper, Walker2D and Ant as above; HalfCheetah progress - 0.1 jal, ending on
+abs(pitch) >= 1 or a shin/thigh contact of the previous step (no height test); Humanoid progress + 1
+- 10 excess - 0.1 jal - 0.1 angle^2 (excess: how far the joint positions pass +-1), stock
+termination. In both the Humanoid's joints start at U(-0.03, 0.03) instead of U(-0.1, 0.1): during the stock reset the robot's generator is replaced
 by a proxy that turns its ``uniform(-0.1, 0.1)`` calls into ``uniform(-0.03, 0.03)`` on the same
 generator, so the draws are evorobotpy's (same stream, same count, same formula), the observation
 and the potential are computed by the stock reset in its own order, and the snapshot pybullet saves
@@ -88,12 +94,15 @@ import tempfile
 import numpy as np
 from gymnasium import Env, spaces
 
+from evoseed.envs.bullet_v5 import V5_IDS, HalfCheetahV5, HumanoidV5
+from evoseed.envs.bullet_variant import Variant
+
 #: The five locomotion ids evorobotpy used, as ``pybullet_envs`` registers them.
 BULLET_IDS = ("HopperBulletEnv-v0", "Walker2DBulletEnv-v0", "HalfCheetahBulletEnv-v0",
               "AntBulletEnv-v0", "HumanoidBulletEnv-v0")
 #: The prefix that selects pybullet's stock rewards (``pybullet_envs:HopperBulletEnv-v0``).
 STOCK_PREFIX = "pybullet_envs:"
-REWARDS = ("evorobotpy", "stock")
+REWARDS = ("evorobotpy", "evorobotpy2", "stock")
 INSTALL_HINT = 'pip install -e ".[bullet]"'
 
 
@@ -102,14 +111,18 @@ class BulletUnavailable(ImportError):
 
 
 def is_bullet_id(env_id: str) -> bool:
-    """Whether ``env_id`` names one of the five locomotion tasks, evorobotpy's or stock spelling."""
+    """Whether ``env_id`` names one of the five locomotion tasks: evorobotpy's, evorobotpy2's (-v5) or
+    stock spelling."""
     return parse_bullet_id(env_id) is not None
 
 
 def parse_bullet_id(env_id: str) -> tuple[str, str] | None:
-    """(registered id, ``"evorobotpy"`` or ``"stock"``) for a bullet name, else None."""
+    """(registered id, ``"evorobotpy"``, ``"evorobotpy2"`` or ``"stock"``) for a bullet name, else None.
+    A -v5 name runs over the stock -v0 id (:data:`V5_IDS`)."""
     if env_id in BULLET_IDS:
         return env_id, "evorobotpy"
+    if env_id in V5_IDS:
+        return V5_IDS[env_id], "evorobotpy2"
     if env_id.startswith(STOCK_PREFIX) and env_id[len(STOCK_PREFIX):] in BULLET_IDS:
         return env_id[len(STOCK_PREFIX):], "stock"
     return None
@@ -213,23 +226,6 @@ def _box(space) -> spaces.Box:
 
 # ----------------------------------------------------------------------------------- rewards
 
-class Variant:
-    """A reward (and termination) rule over the stock step. ``before`` reads what the rule needs
-    from the robot before the step; ``after`` returns (reward, terminated)."""
-
-    #: narrowed initial joint range (None: the stock U(-0.1, 0.1))
-    init_range: float | None = None
-
-    def reset(self) -> None:
-        pass
-
-    def before(self, robot):
-        return None
-
-    def after(self, robot, obs, action, progress: float, stock_terminated: bool, pre):
-        raise NotImplementedError
-
-
 class Progress(Variant):
     """Hopper, Walker2D: the progress alone; stock termination."""
 
@@ -296,6 +292,19 @@ VARIANTS = {
     "HumanoidBulletEnv-v0": HumanoidRule,
 }
 
+#: evorobotpy2's -v5 rule of each stock env (gym_locomotion_envs2.py: Hopper, Walker2D and Ant
+#: compute evorobotpy's -v0 terms in the same order).
+V5_VARIANTS = {
+    "HopperBulletEnv-v0": Progress,
+    "Walker2DBulletEnv-v0": Progress,
+    "HalfCheetahBulletEnv-v0": HalfCheetahV5,
+    "AntBulletEnv-v0": AntRule,
+    "HumanoidBulletEnv-v0": HumanoidV5,
+}
+
+#: the rule tables, by ``rewards`` name (``"stock"``: no rule)
+RULES = {"evorobotpy": VARIANTS, "evorobotpy2": V5_VARIANTS}
+
 
 class _NarrowUniform:
     """Stands in for the robot's generator during a reset: ``uniform(-0.1, 0.1)`` (the stock joint
@@ -318,16 +327,16 @@ class _NarrowUniform:
 
 class BulletEnv(Env):
     """An old-gym pybullet env (``gym.make`` result: TimeLimit over the stock env) with Gymnasium's
-    API and, with a :class:`Variant`, evorobotpy's rewards. ``old`` is the gym env, ``stock`` its
-    unwrapped ``*BulletEnv``, ``rewards`` ``"evorobotpy"`` or ``"stock"``."""
+    API and, with a :class:`Variant`, evorobotpy's (or evorobotpy2's) rewards. ``old`` is the gym env,
+    ``stock`` its unwrapped ``*BulletEnv``, ``rewards`` the name of the rule (:data:`REWARDS`)."""
 
     metadata = {"render_modes": []}
 
-    def __init__(self, old, variant: Variant | None, env_id: str):
+    def __init__(self, old, variant: Variant | None, env_id: str, rewards: str | None = None):
         self.old = old
         self.stock = old.unwrapped
         self.variant = variant
-        self.rewards = "stock" if variant is None else "evorobotpy"
+        self.rewards = rewards or ("stock" if variant is None else "evorobotpy")
         self.env_id = env_id
         self.observation_space = _box(old.observation_space)
         self.action_space = _box(old.action_space)
@@ -398,9 +407,9 @@ class BulletEnv(Env):
 def make_bullet_env(env_id: str, max_steps: int, rewards: str | None = None,
                     unbounded_actions: bool = False) -> BulletEnv:
     """The Gymnasium-API env of a bullet name (:func:`is_bullet_id`): ``gym.make`` of the registered
-    id, its TimeLimit shortened to ``max_steps`` if that is below the registered 1000, with
-    evorobotpy's rewards or the stock ones (``rewards``; default: from the spelling, see the module
-    docstring), reset once already (see the module docstring).
+    id (a -v5 name: the stock -v0 id), its TimeLimit shortened to ``max_steps`` if that is below the
+    registered 1000, with evorobotpy's, evorobotpy2's or the stock rewards (``rewards``; default: from
+    the spelling, see the module docstring), reset once already (see the module docstring).
 
     ``unbounded_actions``: declare the action space Box(-inf, inf) instead of the stock [-1, 1], so
     that :class:`evoseed.rollouts.gym.ActionMap` passes the network's outputs unclipped, as
@@ -409,7 +418,8 @@ def make_bullet_env(env_id: str, max_steps: int, rewards: str | None = None,
     parsed = parse_bullet_id(env_id)
     if parsed is None:
         raise ValueError(f"{env_id!r} is not a PyBullet locomotion task (known: {', '.join(BULLET_IDS)}, "
-                         f"or {STOCK_PREFIX}<id> for pybullet's stock rewards)")
+                         f"evorobotpy2's {', '.join(V5_IDS)}, or {STOCK_PREFIX}<id> for pybullet's stock "
+                         f"rewards)")
     base, spelled = parsed
     rewards = spelled if rewards is None else rewards
     if rewards not in REWARDS:
@@ -421,7 +431,7 @@ def make_bullet_env(env_id: str, max_steps: int, rewards: str | None = None,
         old = gym.make(base)
         if int(max_steps) < old._max_episode_steps:
             old = gym.wrappers.TimeLimit(old.env, max_episode_steps=int(max_steps))
-    env = BulletEnv(old, None if rewards == "stock" else VARIANTS[base](), env_id)
+    env = BulletEnv(old, None if rewards == "stock" else RULES[rewards][base](), env_id, rewards)
     if unbounded_actions:
         space = env.action_space
         env.action_space = spaces.Box(-np.inf, np.inf, shape=space.shape, dtype=space.dtype)
