@@ -48,7 +48,9 @@ def run_one(label: str, command: list[str], folder: Path, seed: int, env: dict) 
     done = subprocess.run(command, cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     wall = time.perf_counter() - started
     (folder / f"{label}.log").write_text(done.stdout)
-    if done.returncode != 0:
+    # evorobotpy2's es.py -w N > 1 exits with 255 after a run that went well (its launching process ends with
+    # sys.exit(-1)): its statS file tells success
+    if done.returncode != 0 and not (done.returncode == 255 and (folder / f"statS{seed}.npy").is_file()):
         tail = done.stdout.strip().splitlines()[-3:]
         raise SystemExit(f"{label}: exit {done.returncode} in {folder}: {' | '.join(tail)}")
     stat = np.load(folder / f"statS{seed}.npy").reshape(-1, 6)
