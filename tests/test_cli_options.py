@@ -207,7 +207,6 @@ def test_bench_env_refuses_the_compiled_double_pole(capsys, tmp_path, no_process
 
 @pytest.mark.parametrize("what", ["env", "train"])
 @pytest.mark.parametrize("config,expected", [
-    (BUNDLED / "xpendulum" / "pendulum.ini", "unknown environment"),
     (BUNDLED / "xdiscrim" / "ErDiscrim.ini", "not part of evoseed"),
     (BUNDLED / "xpredprey" / "ErPredprey.ini", "nrobots"),
 ])

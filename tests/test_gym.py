@@ -311,3 +311,26 @@ def test_cli_unknown_environment(tmp_path):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "[ADAPT] environment = 'NoSuchEnv-v0'" in lines[0], proc.stderr
+
+
+# -- Gym ids Gymnasium retired -----------------------------------------------------------------
+
+def test_pendulum_v0_runs_pendulum_v1_with_one_notice(capsys, tmp_path):
+    from evoseed.envs.retired import RETIRED_IDS
+
+    task = task_for("Pendulum-v0")
+    assert isinstance(task, GymTask) and task.env.spec.id == "Pendulum-v1" and task.name == "Pendulum-v0"
+    notice = RETIRED_IDS["Pendulum-v0"].notice
+    assert task.notices == (notice,) and "\n" not in notice
+    assert "runs as Gymnasium's Pendulum-v1" in notice and "speed after its clip to +-8" in notice
+    assert task_for("Pendulum-v1").notices == ()
+    v1 = task_for("Pendulum-v1")
+    genotype = np.random.default_rng(2).normal(0, 0.5, task.nparams)
+    seeds = task.episode_conditions(1, keys.TEST, episodes=2)
+    np.testing.assert_array_equal(task.episodes(genotype, seeds)[0], v1.episodes(genotype, seeds)[0])
+    capsys.readouterr()
+    bundled = REFERENCE_DIR / "xpendulum" / "pendulum.ini"  # evorobotpy's own, Pendulum-v0
+    proc = subprocess.run([sys.executable, "-m", "evoseed", "train", "-f", str(bundled), "-d", str(tmp_path / "w2"),
+                           "-w", "2", "-q", "--max-generations", "1"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.splitlines().count(notice) == 1, proc.stderr  # rank 0 alone, once

@@ -29,3 +29,9 @@ class StopRequested(EvoseedError):
     """The run stopped as asked (SIGINT/SIGTERM): not a failure, but a non-zero exit (128 + signal)."""
 
     is_error = False
+
+
+def one_line(err: BaseException | str, limit: int = 300) -> str:
+    """``err``'s text on one line (whitespace runs made one space), at most ``limit`` characters: for
+    messages that quote an exception raised by other code."""
+    return " ".join(str(err).split())[:limit]

@@ -10,7 +10,7 @@ from evoseed.config import load_config
 from evoseed.errors import EvoseedError
 from evoseed import keys
 from evoseed.io.files import load_genotype
-from evoseed.task import Task
+from evoseed.task import Task, print_notices
 
 
 def check_test_episodes(episodes: int, seed: int, error=EvoseedError) -> None:
@@ -30,6 +30,7 @@ def test_genotype(config_path: str, genotype_path: str, episodes: int | None = N
     """
     config = load_config(config_path)
     task = Task(config)
+    print_notices(task)
     genotype = task.use_genotype(load_genotype(genotype_path, task.genotype_size, task.genotype_needs()))
     if episodes is None:
         episodes = config.policy.nttrials or config.policy.ntrials

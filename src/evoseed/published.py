@@ -4,8 +4,8 @@
 experiment (``xhopper``, ``xhalfcheetah``, ``xant``, ``xwalker``, ``xhumanoid``, ``xacrobot``,
 ``xmountaincarcontinuous``): each experiment's ``.ini`` as evorobotpy ships it, its ``bestgS<s>.npy``,
 ``statS<s>.npy`` and ``S<s>.fit`` (see ``data/evorobotpy/README.md``); ``xpendulum``, ``xdiscrim`` and
-``xpredprey`` hold only their ``.ini`` (evoseed refuses them). :func:`run_environment` reads the task of
-any run folder, theirs or evoseed's.
+``xpredprey`` hold only their ``.ini`` (evoseed runs the first as Pendulum-v1 and refuses the other two).
+:func:`run_environment` reads the task of any run folder, theirs or evoseed's.
 """
 
 from __future__ import annotations

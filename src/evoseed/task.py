@@ -1,12 +1,30 @@
 """The task a config describes: which environment, which network, how episodes start.
 
-``[ADAPT] environment`` names the task:
+``[ADAPT] environment`` names the task; the first rule that matches decides:
 
-- ``ErDpole`` (and the classic variants, :data:`DOUBLE_POLE_TASKS`) run on the compiled rollout;
-  an episode starts from an initial *state* (6,);
-- any other name is a Gymnasium id (``CartPole-v1``, ``Pendulum-v1``, ``evoseed/ErDpole-v0``,
-  ``module:Id`` to import a module that registers it) with a Box observation and Box or Discrete
-  actions (:mod:`evoseed.rollouts.gym`); an episode starts from ``env.reset(seed=...)``.
+1. ``ErDpole`` (and the classic variants, :data:`DOUBLE_POLE_TASKS`) run on the compiled rollout;
+   an episode starts from an initial *state* (6,);
+2. PyBullet's five locomotion ids (``HopperBulletEnv-v0``, ...; ``pybullet_envs:<id>`` for the
+   stock rewards), with evorobotpy's rewards (:mod:`evoseed.envs.bullet`);
+3. a Gym id Gymnasium retired runs as its successor, with one notice line on stderr (rank 0, once):
+   ``Pendulum-v0`` as ``Pendulum-v1`` (:mod:`evoseed.envs.retired`: the term-by-term comparison);
+4. ``module:Name``: ``module`` is imported (from the config's folder if it is there, else from the
+   Python path); if ``module.Name`` is a class with ``reset`` and ``step`` it is the environment
+   (``Name()``), else ``Name`` is a Gymnasium id the module registers (``evoseed.envs:evoseed/ErDpole-v0``);
+5. a name that can name a Python module and is found in the config's folder (``<name>.py``), then
+   on the Python path, is a custom module as in evorobotpy2 (``envSwingupCustom``): its class
+   ``customEnv`` is the environment;
+6. anything else is a registered Gymnasium id (``CartPole-v1``, ``Pendulum-v1``, ``evoseed/ErDpole-v0``).
+
+Rules 2 to 6 give a :class:`GymTask`: a Box observation and Box or Discrete actions
+(:mod:`evoseed.rollouts.gym`), an episode started from ``env.reset(seed=...)``. A user's env (rules 4
+and 5) may follow gym 0.23's API (``seed``, ``reset() -> obs``, 4-tuple ``step``) or Gymnasium's; each
+of its episodes runs on a new instance, started from the keyed seed through ``np.random.seed``,
+``random.seed``, the instance's ``seed()`` and ``reset()`` (:mod:`evoseed.envs.user_env`). An env with ``getNumParams()`` / ``setParams()`` has body
+parameters: the genotype's last N values (N = ``getNumParams()``), 0 in the initial centroid, handed
+to ``setParams`` before the genotype's episodes, as evorobotpy2's ``bin/policy.py`` does; a genotype
+file is then [network, body, (normalize = 1) means, stds]. Why this order, and the details:
+docs/custom_envs.md; the code of rules 2 to 6: :mod:`evoseed.env_names`.
 
 ``Task(config)`` returns the right kind (:class:`DoublePoleTask` or :class:`GymTask`); both take
 their episodes' *conditions* (an array whose first axis is the episode: (E, 6) states or (E,)
@@ -17,8 +35,8 @@ reset seeds) from :meth:`Task.episode_conditions`, a pure function of integer ke
 
 from __future__ import annotations
 
-import difflib
 import os
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,6 +83,12 @@ class Task:
     ninputs: int
     max_steps: int
     rollout: Rollout
+    #: lines to print once per run, on stderr, by rank 0 (what runs instead of a retired id)
+    notices: tuple[str, ...] = ()
+    #: the user's env module, when it came from the config's folder (copied beside the config's copy)
+    env_source = None
+    #: body (morphological) parameters at the end of the parameters (a user's env with getNumParams)
+    body_size = 0
 
     def __new__(cls, config: Config | None = None, **kwargs):
         if cls is Task and config is not None:
@@ -102,10 +126,13 @@ class Task:
 
     def genotype_needs(self) -> str:
         """What a genotype file of this task holds, in words (for messages)."""
+        body = self.body_size
+        params = (f"{self.nparams} parameters ({self.network.nparams} of the network, then {body} of the body)"
+                  if body else f"{self.nparams} parameters")
         if self.network.normalize:
-            return (f"{self.genotype_size} values: {self.nparams} parameters, then the {self.ninputs} means and "
+            return (f"{self.genotype_size} values: {params}, then the {self.ninputs} means and "
                     f"{self.ninputs} standard deviations of the observation (normalize = 1)")
-        return f"{self.nparams} parameters"
+        return params
 
     def use_genotype(self, vector: np.ndarray) -> np.ndarray:
         """The parameters of a genotype file's ``vector``; its normalisation, if any, goes to the network."""
@@ -156,11 +183,12 @@ class DoublePoleTask(Task):
 
 
 class GymTask(Task):
-    """A Gymnasium env (one instance) driven by the compiled network; an episode's condition is
-    its reset seed (a uint32). See :mod:`evoseed.rollouts.gym` for the actions."""
+    """A Gymnasium-API env (Gymnasium's or PyBullet's, one instance; a user's class through
+    :class:`evoseed.envs.user_env.UserEnv`, an instance per episode) driven by the compiled network; an
+    episode's condition is its reset seed (a uint32). See :mod:`evoseed.rollouts.gym` for the actions."""
 
     def __init__(self, config: Config):
-        from evoseed.envs import bullet
+        from evoseed.env_names import open_environment
         from evoseed.rollouts import gym as gym_rollouts
 
         name = config.adapt.environment
@@ -168,21 +196,9 @@ class GymTask(Task):
         self.config = config
         self.name = name
         self.max_steps = config.policy.maxsteps
-        if bullet.is_bullet_id(name):  # evorobotpy passes a linear output on unclipped (its rewards see it)
-            try:
-                env = bullet.make_bullet_env(name, self.max_steps, unbounded_actions=True)
-            except bullet.BulletUnavailable as err:
-                raise ConfigError(f"{where}: {err}") from None
-        else:
-            try:
-                gym_rollouts.find_spec(name)
-            except Exception as err:  # noqa: BLE001 - gymnasium raises several kinds for unknown ids
-                raise ConfigError(f"{where}: {_unknown_environment(name, err)}") from None
-            try:
-                env = gym_rollouts.make_env(name, self.max_steps)
-            except Exception as err:  # noqa: BLE001 - missing dependencies, bad kwargs, ...
-                raise ConfigError(f"{where}: Gymnasium cannot make it: {type(err).__name__}: "
-                                  f"{_one_line(err)}") from None
+        opened = open_environment(name, config.path, self.max_steps, tuple(DOUBLE_POLE_TASKS))
+        env = opened.env
+        self.notices, self.env_source = opened.notices, opened.source
         nbins = config.policy.nbins
         try:
             actions = gym_rollouts.ActionMap(env.observation_space, env.action_space, config.policy.out_type, nbins)
@@ -198,12 +214,18 @@ class GymTask(Task):
         self.ninputs = actions.ninputs
         self.noutputs = actions.noutputs
         self.network: Network = policy_from_config(config.policy, self.ninputs, self.noutputs, bins_range)
-        self.nparams = self.network.nparams
-        self.rollout = gym_rollouts.GymRollout(env, self.network, actions, self.max_steps)
+        self.body_size = int(getattr(env, "body_size", 0))
+        self.nparams = self.network.nparams + self.body_size
+        self.rollout = gym_rollouts.GymRollout(env, self.network, actions, self.max_steps, self.body_size)
 
     def episode_conditions(self, seed: int, stream: int, *indices: int, episodes: int) -> np.ndarray:
         """(episodes,) uint32 reset seeds drawn from the generator keyed by (seed, stream, *indices)."""
         return episode_seeds(seed, stream, *indices, episodes=episodes)
+
+    def initial_params(self, seed: int) -> np.ndarray:
+        """The network's initial centroid (``[POLICY] winit``, keyed by the run seed), then the body
+        parameters at 0 (evorobotpy2's ``Policy.__init__``)."""
+        return np.concatenate([super().initial_params(seed), np.zeros(self.body_size)])
 
     def close(self) -> None:
         self.env.close()
@@ -227,27 +249,10 @@ def _bins_range(env, actions, nbins: int) -> tuple[float, float]:
     return low, high
 
 
-def _one_line(err: BaseException) -> str:
-    return " ".join(str(err).split())[:300]
-
-
-def _unknown_environment(name: str, err: BaseException) -> str:
-    import gymnasium as gym
-
-    if name.startswith("Er"):  # evorobotpy's name for its C++ tasks (ErDiscrim, ErPredprey, ...)
-        return (f"evorobotpy's C++ task {name} is not part of evoseed (of evorobotpy's C++ tasks it runs the "
-                f"double pole: {', '.join(DOUBLE_POLE_TASKS)})")
-
-    from evoseed.envs.bullet import BULLET_IDS
-
-    known = list(DOUBLE_POLE_TASKS) + list(BULLET_IDS) + list(gym.registry)
-    close = difflib.get_close_matches(name, known, n=1)
-    hint = f"; did you mean {close[0]}?" if close else ""
-    if isinstance(err, ImportError):
-        hint += f"; importing its module failed: {_one_line(err)}"
-    return (f"unknown environment (double pole: {', '.join(DOUBLE_POLE_TASKS)}; or any Gymnasium id with "
-            f"Box observations and Box or Discrete actions, e.g. CartPole-v1, Pendulum-v1, evoseed/ErDpole-v0, "
-            f"or module:Id to import the module that registers it{hint})")
+def print_notices(task: Task) -> None:
+    """The task's notices on stderr (call it once per run, on rank 0)."""
+    for line in task.notices:
+        print(line, file=sys.stderr, flush=True)
 
 
 def episode_states(seed: int, stream: int, *indices: int, episodes: int) -> np.ndarray:

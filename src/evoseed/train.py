@@ -27,7 +27,7 @@ from evoseed.memory import check_memory
 from evoseed.parallel.agreement import on_every_rank
 from evoseed.record import GenerationRecord, LogArray, steps_per_second
 from evoseed.signals import FORWARDED, StopRequest
-from evoseed.task import Task
+from evoseed.task import Task, print_notices
 
 
 @dataclass
@@ -272,6 +272,8 @@ def _setup(config_path: str | None, folder: RunFolder, comm, maxmsteps: float | 
                 folder.restore_config(manifest, restored_config)
             elif not resume:
                 folder.copy_config(config)
+            if task.env_source is not None and not resume:
+                folder.copy_env_module(task.env_source)
             if not nothing_to_run:  # a resume of a finished run changes nothing
                 folder.write_manifest(manifest)
         except BaseException:
@@ -308,6 +310,8 @@ def train(config_path: str | None, seed: int = 1, replications: int = 1, outdir:
     folder = RunFolder(outdir)
     config, task, manifest, lock = on_every_rank(comm, lambda: _setup(config_path, folder, comm, maxmsteps, resume,
                                                                       seed, replications, max_generations, overwrite))
+    if comm.rank == 0:
+        print_notices(task)
     first_seed, replications = int(manifest["seed"]), int(manifest["replications"])
     max_generations = manifest.get("max_generations")
 

@@ -66,7 +66,15 @@ class RunFolder:
 
     def copy_config(self, config: Config) -> None:
         """Put the config used next to the results (the original bytes, comments included)."""
-        source = Path(config.path)
+        self._copy_in(Path(config.path))
+
+    def copy_env_module(self, source: Path) -> None:
+        """Put a user's environment module (found beside the config) beside the config's copy, where a
+        ``--resume`` without ``-f`` finds it first (evoseed.env_names)."""
+        self._copy_in(source)
+
+    def _copy_in(self, source: Path) -> None:
+        """``source``'s bytes into the folder under its name (nothing to do if it is that file already)."""
         target = self.path / source.name
         if target.exists() and target.samefile(source):
             return

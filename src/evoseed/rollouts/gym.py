@@ -180,17 +180,23 @@ def make_env(env_id: str, max_steps: int):
 
 class GymRollout(Rollout):
     """Episodes of one network shape in one Gymnasium env instance, the network compiled; a
-    condition is an ``env.reset`` seed."""
+    condition is an ``env.reset`` seed.
+
+    With ``body_size`` B > 0 a genotype is the network's parameters, then B body parameters, which go
+    to ``env.set_body`` (:class:`evoseed.envs.user_env.UserEnv`) before the genotype's episodes; the
+    network reads its own part only (diagonal action noise: the network part's last values, as
+    evorobotpy2's evonet, which counts the body parameters out)."""
 
     condition_ndim = 0
 
-    def __init__(self, env, network, actions: ActionMap, max_steps: int):
+    def __init__(self, env, network, actions: ActionMap, max_steps: int, body_size: int = 0):
         self.env = env
         self.network = network
         self.actions = actions
         self.max_steps = int(max_steps)
         self.spec = network_spec(network)
-        self.nparams = network.nparams
+        self.body_size = int(body_size)
+        self.nparams = network.nparams + self.body_size
         self.is_lstm = network.architecture == ARCH_LSTM
         self.packed = packed_weights(self.spec)
         self.work = np.zeros(work_size(self.spec))
@@ -199,7 +205,9 @@ class GymRollout(Rollout):
 
     def episode(self, params_n: np.ndarray, seed: int, stats: np.ndarray, collect: bool = False) -> tuple[float, int]:
         """(return, steps) of one episode from ``env.reset(seed=seed)``; parameters already packed
-        (LSTM: :meth:`prepare`); with ``collect`` its observations are summed into ``stats``."""
+        (LSTM: :meth:`prepare`, which also sets the body parameters); with ``collect`` its observations
+        are summed into ``stats``."""
+        params_n = params_n[:self.network.nparams]  # the network's part (a contiguous view)
         step, spec, packed, work = self.env.step, self.spec, self.packed, self.work
         discrete, bounds, action, start = self.actions.discrete, self.actions.bounds, self.action_buffer, self.actions.start
         flatten, max_steps = self.actions.flatten, self.max_steps
@@ -223,8 +231,11 @@ class GymRollout(Rollout):
         return total, t
 
     def prepare(self, params_n: np.ndarray) -> None:
+        """Ready for a genotype's episodes: its LSTM weights packed, its body parameters set."""
         if self.is_lstm:
             pack_lstm(self.spec, params_n, self.packed)
+        if self.body_size:
+            self.env.set_body(params_n[self.nparams - self.body_size:])
 
     def items(self, params_kn: np.ndarray, seeds: np.ndarray, item_genotype: np.ndarray, item_seed: np.ndarray,
               item_collect: np.ndarray | None = None):
