@@ -59,10 +59,13 @@ def test_the_graph_is_real():
 
 def test_only_the_rollouts_use_the_compiled_policy():
     """The compiled policy steps (scalar, and over lanes, which builds on the scalar one's spec) are
-    used by the rollouts alone."""
+    used by the rollouts alone, and by ``policies.ini_policy`` (``from_ini``: one network stepped from Python,
+    its spec and buffers kept inside)."""
     compiled = {"evoseed.policies.compiled", "evoseed.policies.lanes"}
     users = sorted(name for name, deps in GRAPH.items() if deps & compiled and name not in compiled)
-    assert users and all(name.split(".")[:2] == ["evoseed", "rollouts"] for name in users), users
+    others = [name for name in users if name.split(".")[:2] != ["evoseed", "rollouts"]]
+    assert users and others == ["evoseed.policies.ini_policy"], users
+    assert GRAPH["evoseed.policies.ini_policy"] & compiled == {"evoseed.policies.compiled"}
     assert GRAPH["evoseed.policies.lanes"] & compiled == {"evoseed.policies.compiled"}
     assert "evoseed.policies.lanes" in GRAPH["evoseed.rollouts.lanes"]
 

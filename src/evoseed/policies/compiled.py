@@ -26,19 +26,22 @@ from evoseed.policies import networks
 from evoseed.policies.codes import (ARCH_FULLY_RECURRENT, ARCH_LSTM, ARCH_RECURRENT, BINARY, BINS_NOISE, CLIP_VALUE,
                                     LOGISTIC, NOISE_FIXED, NOISE_NONE, TANH)
 
-# Layout of the network spec vector (S_OUTPUTS counts output units: nbins per action).
+# Layout of the network spec vector (S_OUTPUTS counts output units: nbins per action; S_HIDDENS all hidden
+# units; S_NLAYERS the hidden layers, whose sizes follow from S_LAYERS on, input side first).
 (S_ARCH, S_INPUTS, S_HIDDENS, S_OUTPUTS, S_BIAS, S_AFUNCTION, S_OUT_TYPE, S_CLIP, S_NORMALIZE, S_NOISE,
- S_NBINS) = range(11)
+ S_NBINS, S_NLAYERS, S_LAYERS) = range(13)
 # Layout of the action constants vector (``action_consts``: A_*; the physics constants are C_*, evoseed.envs.physics).
 A_NOISE_RANGE, A_LOW, A_HIGH = range(3)
 _CLIP = np.float32(CLIP_VALUE)
 
 
 def network_spec(network) -> np.ndarray:
-    """The int64 spec vector of a :class:`evoseed.policies.Network`."""
+    """The int64 spec vector of a :class:`evoseed.policies.Network` (its length grows with the hidden layers,
+    its type does not: one compiled step for every depth)."""
     return np.array([network.architecture, network.ninputs, network.nhiddens, network.noutputs,
                      int(network.bias), network.afunction, network.out_type, int(network.clip),
-                     int(network.normalize), network.action_noise, network.nbins], dtype=np.int64)
+                     int(network.normalize), network.action_noise, network.nbins, len(network.layers),
+                     *network.layers], dtype=np.int64)
 
 
 def action_constants(network) -> np.ndarray:
@@ -206,7 +209,7 @@ def _keep_previous(H, O, hidden, output, h_prev, out_prev):
 
 @njit(cache=True, error_model="numpy")
 def _feedforward_or_elman_step(spec, p, x, hidden, output, h_prev, out_prev):
-    """One update of a feed-forward or Elman network on float64 inputs ``x``."""
+    """One update of a feed-forward network (one hidden layer at most) or an Elman network on float64 inputs ``x``."""
     I, H, O = spec[S_INPUTS], spec[S_HIDDENS], spec[S_OUTPUTS]
     has_bias = spec[S_BIAS]
     w_ih = (H + O) if has_bias else 0
@@ -219,6 +222,28 @@ def _feedforward_or_elman_step(spec, p, x, hidden, output, h_prev, out_prev):
     w_hh = w_ih + H * I
     _layer(p, Layer(has_bias, 0, H, spec[S_AFUNCTION]), Senders(x, I, w_ih), elman, Senders(h_prev, H, w_hh), hidden)
     _outputs(spec, p, w_hh + H * H if elman else w_hh, hidden, H, output, elman, out_prev)
+
+
+@njit(cache=True, error_model="numpy")
+def _layered_step(spec, p, x, hidden, output):
+    """A feed-forward network of several hidden layers (evorobotpy2's, docs/networks.md section 16), their sizes
+    from :data:`S_LAYERS` on: the layers sit one after the other in ``hidden``, each over the one before (the
+    first over ``x``), their weight blocks in the same order after the biases, the output block last. One
+    compiled loop for any number of layers."""
+    I, O = spec[S_INPUTS], spec[S_OUTPUTS]
+    has_bias, kind = spec[S_BIAS], spec[S_AFUNCTION]
+    w = (spec[S_HIDDENS] + O) if has_bias else 0
+    n = spec[S_LAYERS]
+    _layer(p, Layer(has_bias, 0, n, kind), Senders(x, I, w), False, Senders(x, 0, w), hidden)
+    w += n * I
+    first = 0  # the previous layer's first unit
+    for l in range(1, spec[S_NLAYERS]):
+        m = spec[S_LAYERS + l]
+        _layer(p, Layer(has_bias, first + n, m, kind), Senders(hidden[first:], n, w), False, Senders(x, 0, w),
+               hidden[first + n:])
+        w += m * n
+        first, n = first + n, m
+    _outputs(spec, p, w, hidden[first:], n, output, False, output)
 
 
 @njit(cache=True, error_model="numpy")
@@ -280,6 +305,8 @@ def policy_step(spec, params, packed, obs, views, norm, stats, collect):
         _lstm_step(spec, params, packed, views)
     elif spec[S_ARCH] == ARCH_FULLY_RECURRENT:
         _fully_recurrent_step(spec, params, x, hidden, output, h_prev, out_prev)
+    elif spec[S_NLAYERS] > 1:
+        _layered_step(spec, params, x, hidden, output)
     else:
         _feedforward_or_elman_step(spec, params, x, hidden, output, h_prev, out_prev)
     return True

@@ -83,14 +83,19 @@ class Network:
     ``noutputs`` (the argument) is the number of actions, ``nactions``; the network has
     ``noutputs = nactions * nbins`` output units, ``nbins`` consecutive ones per action, read as an
     action in ``bins_range`` = (low, high) (lib/evonet.cpp constructor and ``updateNet``).
+
+    ``layers`` gives the sizes of the hidden layers, input side first, summing to ``nhiddens``: by default
+    one layer of ``nhiddens`` (none if 0). Only :class:`FeedForward` takes more than one (evorobotpy2's
+    multi-layer network, docs/networks.md section 16); ``hidden`` then holds every layer's units in order.
     """
 
     architecture: int = -1
+    multilayer = False  # whether the architecture can have several hidden layers (feed-forward only)
 
     def __init__(self, ninputs: int, nhiddens: int, noutputs: int, bias: bool = True,
                  afunction: int = TANH, out_type: int = TANH, clip: bool = False, normalize: bool = False,
                  action_noise: int = 0, action_noise_range: float = 0.01, nbins: int = 1,
-                 bins_range: tuple[float, float] = (-1.0, 1.0)):
+                 bins_range: tuple[float, float] = (-1.0, 1.0), layers: tuple[int, ...] | None = None):
         self.nbins, self.nactions = int(nbins), int(noutputs)
         if self.nbins < 1:
             raise ValueError(f"nbins must be >= 1, got {nbins}")
@@ -102,7 +107,8 @@ class Network:
         self.normalize = bool(normalize)
         self.action_noise, self.action_noise_range = int(action_noise), float(action_noise_range)
         self.nbiases = (self.nhiddens + self.noutputs) if self.bias else 0
-        self.blocks = self.connection_blocks(self.ninputs, self.nhiddens, self.noutputs)
+        self.layers = self._hidden_layers(layers)
+        self.blocks = self._connection_blocks()
         # action_noise = 2: one evolved log standard deviation per output, after every block
         self.nnoise = self.noutputs if self.action_noise == NOISE_EVOLVED else 0
         self.nparams = self.nbiases + sum(self._block_size(b) for b in self.blocks) + self.nnoise
@@ -120,6 +126,23 @@ class Network:
     def connection_blocks(I: int, H: int, O: int) -> list[tuple[str, int, int, int]]:
         """(name, receivers, senders, xavier fan-in) of each connection block, in genotype order."""
         raise NotImplementedError
+
+    def _connection_blocks(self) -> list[tuple[str, int, int, int]]:
+        """This network's blocks (:meth:`connection_blocks` of its sizes)."""
+        return self.connection_blocks(self.ninputs, self.nhiddens, self.noutputs)
+
+    def _hidden_layers(self, layers) -> tuple[int, ...]:
+        """``layers`` checked against ``nhiddens`` (default: one layer of nhiddens units, none if 0)."""
+        default = (self.nhiddens,) if self.nhiddens else ()
+        if layers is None:
+            return default
+        layers = tuple(int(n) for n in layers)
+        if sum(layers) != self.nhiddens or (layers and min(layers) < 1):
+            raise ValueError(f"hidden layers {layers}: expected sizes >= 1 that sum to nhiddens = {self.nhiddens}")
+        if len(layers) > 1 and not self.multilayer:
+            raise ValueError(f"hidden layers {layers}: a {type(self).__name__} network has one hidden layer at most "
+                             f"(lib/evonet.cpp forces nlayers to 1 for every architecture but feed-forward)")
+        return layers
 
     def _block_size(self, block) -> int:
         _, receivers, senders, _ = block
@@ -242,24 +265,38 @@ class Network:
 
 
 class FeedForward(Network):
-    """``architecture = 0``: inputs -> hidden (afunction) -> outputs (out_type); no hidden if nhiddens = 0."""
+    """``architecture = 0``: inputs -> hidden layers (afunction) -> outputs (out_type), each layer over the
+    one before; no hidden layer if nhiddens = 0. Several layers are evorobotpy2's (lib/evonet.cpp
+    ``initNetArchitecture``): one connection block per layer, in order, the output block last."""
 
     architecture = ARCH_FEED_FORWARD
+    multilayer = True
 
     @staticmethod
     def connection_blocks(I, H, O):
-        if H == 0:
-            return [("input->output", O, I, I)]
-        return [("input->hidden", H, I, I), ("hidden->output", O, H, H)]
+        return FeedForward.layered_blocks(I, (H,) if H else (), O)
+
+    @staticmethod
+    def layered_blocks(I: int, layers: tuple[int, ...], O: int) -> list[tuple[str, int, int, int]]:
+        """The blocks of a chain input -> layers -> output (the neighbours of a feed-forward connection block
+        are update blocks, so xavier's fan-in is the block's senders)."""
+        hidden = ["hidden"] if len(layers) == 1 else [f"hidden{l + 1}" for l in range(len(layers))]
+        names, sizes = ["input", *hidden, "output"], [I, *layers, O]
+        return [(f"{names[l]}->{names[l + 1]}", sizes[l + 1], sizes[l], sizes[l]) for l in range(len(sizes) - 1)]
+
+    def _connection_blocks(self):
+        return self.layered_blocks(self.ninputs, self.layers, self.noutputs)
 
     def _update(self, x):
-        if self.nhiddens == 0:
-            w = self.weights["input->output"]
-            self.output = [activate(self.out_type, weighted_sum(b, w[k], x)) for k, b in enumerate(self.output_bias)]
-            return
-        self.hidden = [activate(self.afunction, weighted_sum(self.hidden_bias[t], self.weights["input->hidden"][t], x))
-                       for t in range(self.nhiddens)]
-        self._outputs_from(self.hidden)
+        senders, hidden = x, []
+        for name, receivers, _, _ in self.blocks[:-1]:
+            first, w = len(hidden), self.weights[name]
+            senders = [activate(self.afunction, weighted_sum(self.hidden_bias[first + t], w[t], senders))
+                       for t in range(receivers)]
+            hidden += senders
+        self.hidden = hidden
+        w = self.weights[self.blocks[-1][0]]
+        self.output = [activate(self.out_type, weighted_sum(b, w[k], senders)) for k, b in enumerate(self.output_bias)]
 
 
 class Recurrent(Network):
@@ -354,7 +391,7 @@ ARCHITECTURES: dict[int, type[Network]] = {ARCH_FEED_FORWARD: FeedForward, ARCH_
 def make_network(architecture: int, ninputs: int, nhiddens: int, noutputs: int, bias=True,
                  afunction=TANH, out_type=TANH, clip=False, **options) -> Network:
     """A network of the registry; ``options``: ``normalize``, ``action_noise``, ``action_noise_range``,
-    ``nbins``, ``bins_range``."""
+    ``nbins``, ``bins_range``, ``layers`` (the hidden layers' sizes, feed-forward only)."""
     if architecture not in ARCHITECTURES:
         raise ValueError(f"architecture {architecture} is not supported (supported: {sorted(ARCHITECTURES)})")
     return ARCHITECTURES[architecture](ninputs, nhiddens, noutputs, bias=bias, afunction=afunction,
@@ -365,8 +402,10 @@ def policy_from_config(policy_cfg, ninputs: int, noutputs: int, bins_range: tupl
                        ) -> Network:
     """Build the network a config's ``[POLICY]`` section describes, for the given task sizes (``noutputs``
     actions; ``bins_range``, the task's action (low, high), for ``nbins > 1``). Its hidden units are
-    nhiddens x nlayers, as evorobotpy's bin/policy.py passes them (``PolicyConfig.hidden_units``)."""
+    nhiddens x nlayers, as evorobotpy's bin/policy.py passes them (``PolicyConfig.hidden_units``), in the
+    layers ``PolicyConfig.hidden_layers`` gives (several for a feed-forward network: evorobotpy2's rule)."""
     return make_network(policy_cfg.architecture, ninputs, policy_cfg.hidden_units, noutputs,
+                        layers=policy_cfg.hidden_layers,
                         bias=bool(policy_cfg.bias), afunction=policy_cfg.afunction,
                         out_type=policy_cfg.out_type, clip=bool(policy_cfg.clip),
                         normalize=bool(policy_cfg.normalize), action_noise=policy_cfg.action_noise,

@@ -278,8 +278,8 @@ class DoublePoleLanes(DoublePoleRollout):
     def __init__(self, network, constants: physics.PoleConstants = physics.ERDPOLE, velocities: bool = False,
                  max_steps: int = 1000, lanes: int = LANES):
         if not self.runs_on_lanes(network):
-            raise ValueError("the lane kernel runs feed-forward, recurrent and LSTM networks of logistic, tanh or "
-                             "linear units without bins; use DoublePoleRollout")
+            raise ValueError("the lane kernel runs feed-forward (one hidden layer at most), recurrent and LSTM "
+                             "networks of logistic, tanh or linear units without bins; use DoublePoleRollout")
         super().__init__(network, constants, velocities, max_steps)
         if lanes < 1:
             raise ValueError(f"lanes must be at least 1, got {lanes}")
@@ -287,11 +287,12 @@ class DoublePoleLanes(DoublePoleRollout):
 
     @staticmethod
     def runs_on_lanes(network) -> bool:
-        """Whether the lane kernel runs this network: feed-forward, recurrent or LSTM with logistic,
-        tanh or linear units and one output unit per action. Others (evorobotpy's fully recurrent
-        network, binary units, binned outputs) run on the scalar kernel (:class:`evoseed.task.DoublePoleTask`
-        chooses), the same numbers slower."""
+        """Whether the lane kernel runs this network: feed-forward (one hidden layer at most), recurrent or
+        LSTM with logistic, tanh or linear units and one output unit per action. Others (evorobotpy's fully
+        recurrent network, evorobotpy2's multi-layer feed-forward network, binary units, binned outputs) run on
+        the scalar kernel (:class:`evoseed.task.DoublePoleTask` chooses), the same numbers slower."""
         return (network.architecture in (ARCH_FEED_FORWARD, ARCH_RECURRENT, ARCH_LSTM) and network.nbins == 1
+                and len(network.layers) <= 1
                 and network.afunction in (LOGISTIC, TANH, LINEAR) and network.out_type in (LOGISTIC, TANH, LINEAR))
 
     def stream(self, items: int, item_collect=None) -> LaneStream:
