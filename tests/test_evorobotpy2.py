@@ -256,3 +256,13 @@ def test_es_refusals_are_one_line(tmp_path, args, message):
     (tmp_path / "p.ini").write_text("[EXP]\nenvironment = Pendulum-v1\n")
     done = evoseed_es(*args, cwd=tmp_path)
     assert done.returncode == 2 and done.stderr.startswith(message) and done.stderr.count("\n") == 1, done.stderr
+
+
+def test_binned_actions_span_minus_one_to_one_in_evorobotpy2():
+    """evorobotpy2's bin/policy.py gives evonet low = -1, high = 1; evorobotpy passes the env's bounds (Pendulum:
+    +-2)."""
+    from evoseed.task import Task
+
+    policy = "[POLICY]\nnbins = 3\nnhiddens = 2\n"
+    assert Task(parse_config(f"[EXP]\nenvironment = Pendulum-v1\n{policy}", SRC)).network.bins_range == (-1.0, 1.0)
+    assert Task(parse_config(f"[ADAPT]\nenvironment = Pendulum-v1\n{policy}", SRC)).network.bins_range == (-2.0, 2.0)

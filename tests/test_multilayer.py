@@ -10,11 +10,10 @@ import math
 import numpy as np
 import pytest
 
-from evoseed.config import AdaptConfig, Config, ConfigError, PolicyConfig
+from evoseed.config import AdaptConfig, Config, ConfigError, PolicyConfig, parse_config
 from evoseed.envs import physics
 from evoseed.envs.double_pole import DoublePole
 from evoseed.policies import FeedForward, compiled, from_ini, make_network, policy_from_config
-from evoseed.policies import ini_policy
 from evoseed.rollouts.double_pole import DoublePoleRollout
 from evoseed.rollouts.lanes import DoublePoleLanes
 from evoseed.rollouts.reference import double_pole_resets, run_episodes
@@ -301,8 +300,9 @@ def test_uniform_init_fills_every_block_within_wrange():
 
 
 def test_double_pole_runs_a_multilayer_network_on_the_scalar_kernel():
-    policy = PolicyConfig(nhiddens=4, nhiddens2=3, nlayers=2, bias=1, maxsteps=300)
-    task = Task(Config(adapt=AdaptConfig(environment="ErDpole"), policy=policy))
+    # an evorobotpy2 file: evorobotpy's refuse these layers (its evonet builds no connections for them)
+    task = Task(parse_config("[EXP]\nenvironment = ErDpole\n[POLICY]\nnhiddens = 4\nnhiddens2 = 3\nnlayers = 2\n"
+                             "bias = 1\nmaxsteps = 300\n"))
     assert task.network.layers == (5, 3) and type(task.rollout) is DoublePoleRollout
     with pytest.raises(ValueError, match="one hidden layer at most"):
         DoublePoleLanes(task.network)
@@ -400,11 +400,11 @@ def test_from_ini_action_noise_is_seeded_by_reset(tmp_path):
     assert policy.act(xs[0]).tolist() != expected[0].tolist()  # the draws go on: not the first step's again
 
 
-def test_from_ini_builds_a_multilayer_network(tmp_path, monkeypatch):
-    """A multi-layer config as load_config returns it (an [ADAPT] file refuses nlayers > 1 for architecture 0)."""
-    policy_cfg = PolicyConfig(nhiddens=4, nhiddens2=3, nlayers=2, bias=1, out_type=1, afunction=2, clip=1)
-    monkeypatch.setattr(ini_policy, "load_config", lambda path: Config(adapt=AdaptConfig(environment="X"),
-                                                                       policy=policy_cfg, path=str(path)))
+def test_from_ini_builds_a_multilayer_network(tmp_path):
+    """A multi-layer evorobotpy2 file (an [ADAPT] file refuses nlayers > 1 for architecture 0), logistic outputs,
+    clipped inputs."""
+    (tmp_path / "any.ini").write_text("[EXP]\nenvironment = X\n[POLICY]\nnhiddens = 4\nnhiddens2 = 3\nnlayers = 2\n"
+                                      "bias = 1\nout_type = 1\nafunction = 2\nclip = 1\n")
     policy = from_ini(tmp_path / "any.ini", 3, 2)
     net = multilayer(3, (5, 3), 2, bias=True, out_type=1, afunction=2, clip=True)
     assert policy.nparams == net.nparams == evonet_nparams(3, (5, 3), 2, True)

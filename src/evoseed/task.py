@@ -203,7 +203,8 @@ class GymTask(Task):
         nbins = config.policy.nbins
         try:
             actions = gym_rollouts.ActionMap(env.observation_space, env.action_space, config.policy.out_type, nbins)
-            bins_range = _bins_range(env, actions, nbins)
+            # evorobotpy2's bin/policy.py gives evonet low = -1 and high = 1 whatever the env's bounds
+            bins_range = DOUBLE_POLE_ACTION_RANGE if config.evorobotpy2 else _bins_range(env, actions, nbins)
         except gym_rollouts.UnsupportedSpace as err:
             env.close()
             raise ConfigError(f"{where}: {err}") from None
