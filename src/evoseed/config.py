@@ -589,12 +589,13 @@ def _read_sections(parser: configparser.ConfigParser, dialect: str, algo: str,
             if (section, key) not in table:
                 raise _fail(f"{where}: {_unknown_key(table, section, key, dialect, algo)}")
             cls, f = table[(section, key)]
+            if f.name == "algo" and dialect == EVOROBOTPY2:
+                values[cls][f.name] = algo  # checked, and named as evoseed names it, by _v2_algo
+                continue
             name = spelling(cls, f, dialect, algo)[1]
             rule = f.metadata["rule"] if dialect == EVOROBOTPY2 else f.metadata["rule1"] or f.metadata["rule"]
-            value = raw if f.name == "algo" and dialect == EVOROBOTPY2 else _parse_value(f.type, raw)
+            value = _parse_value(f.type, raw)
             problem = f"expected {rule.allowed}" if value is None else rule.problem(value)
-            if f.name == "algo" and dialect == EVOROBOTPY2:
-                value, problem = algo, None  # checked by _v2_algo
             if problem:
                 raise _fail(f"{where}: [{section}] {name} = {raw!r}: {problem}")
             values[cls][f.name] = value
