@@ -231,16 +231,19 @@ def evoseed_es(*args, cwd):
 def test_es_runs_in_the_experiment_folder_with_evorobotpy2s_flags(tmp_path):
     """``python ../bin/es.py -f X.ini -s 2`` becomes ``evoseed es -f X.ini -s 2``: its files in the folder (-o),
     the same on 1 and 2 workers; ``-p -g bestgS2.npy`` post-evaluates the folder's file."""
+    # normalize = 1: generation 1's test episode feeds the statistics (normfrom = test), generation 2's samples use them
     (tmp_path / "p.ini").write_text(PENDULUM.format(head="EXP", algo="[ALGO]\n", episodes="episodes",
-                                                    tests="pepisodes"))
+                                                    tests="pepisodes") + "normalize = 1\n")
     one = evoseed_es("-f", "p.ini", "-s", "2", "--max-generations", "2", "-q", cwd=tmp_path)
     assert one.returncode == 0, one.stderr
     assert {"bestS2.npy", "bestgS2.npy", "statS2.npy", "S2.fit"} <= {p.name for p in tmp_path.iterdir()}
     (tmp_path / "w2").mkdir()
     two = evoseed_es("-f", "p.ini", "-s", "2", "-w", "2", "-o", "w2", "--max-generations", "2", "-q", cwd=tmp_path)
     assert two.returncode == 0, two.stderr
-    for name in ("statS2.npy", "bestgS2.npy", "bestS2.npy"):
+    for name in ("statS2.npy", "bestgS2.npy", "bestS2.npy", "centroidS2.npy"):
         assert (tmp_path / name).read_bytes() == (tmp_path / "w2" / name).read_bytes(), name
+    means, stds = np.load(tmp_path / "centroidS2.npy")[-6:].reshape(2, 3)  # generation 2's normalisation
+    assert np.all(means != 0) and np.all(stds != 1)
     test = evoseed_es("-f", "p.ini", "-p", "-g", "bestgS2.npy", "-o", "w2", cwd=tmp_path)
     assert test.returncode == 0, test.stderr
     assert "mean" in test.stdout
