@@ -47,6 +47,12 @@ COSTS_VERSION = 1
 FOLDED = 2
 
 
+def sample_items(meta: dict) -> int:
+    """A sample phase's episodes: each candidate's, and the centroid's unless ``evalCenter = 0`` (evorobotpy2's
+    files; costs files measured before the key was recorded evaluate it)."""
+    return (2 * meta["pairs"] + int(meta.get("evalcenter", 1))) * meta["ntrials"]
+
+
 def lane_iterations(steps: np.ndarray, lanes: int) -> int:
     """Iterations of the lane loop over episodes of these lengths, in order: each free lane loads
     the next episode at once (greedy list scheduling, the makespan on ``lanes`` lanes)."""
@@ -411,6 +417,7 @@ def measure(run_dir: str, seed: int = 1, generations: int = 2, layouts=MEASURED_
     return {
         "meta": {"version": COSTS_VERSION, "config": str(config.path), "environment": config.adapt.environment,
                  "nparams": task.nparams, "pairs": B, "ntrials": E, "nttrials": config.policy.nttrials,
+                 "evalcenter": config.adapt.evalcenter,
                  "noise_mode": es.noise_mode, "lanes": lanes, "seed": seed, "run_dir": str(run_dir),
                  "generations": done, "layouts": [list(x) for x in layouts], "repeats": repeats,
                  "clock": "process_time", "load_average": list(os.getloadavg()),
@@ -476,7 +483,7 @@ def load(path: str) -> dict:
         if name not in costs or costs[name].ndim != ndim:
             raise EvoseedError(f"--costs {path}: {name} missing or not {ndim}-dimensional")
     meta = costs["meta"]
-    items = (2 * meta["pairs"] + 1) * meta["ntrials"]
+    items = sample_items(meta)
     if costs["sample_steps"].shape[1] != items or costs["test_steps"].shape[1] != meta["nttrials"]:
         raise EvoseedError(f"--costs {path}: sample_steps has shape {costs['sample_steps'].shape}, "
                            f"expected (generations, {items}); test_steps {costs['test_steps'].shape}, "

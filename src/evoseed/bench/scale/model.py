@@ -96,7 +96,7 @@ def predict(costs: dict, ranks=RANKS, cores_per_node=(64, 32), clock: str = "cpu
                 "ranks": P, "cores_per_node": min(P, per_node), "nodes": -(-P // per_node),
                 "generation_ms": 1e3 * tp, "speedup": t1 / tp, "efficiency": t1 / (P * tp),
                 "idle_share": mean(lambda v: results[v].idle_share),
-                "episodes_per_rank": (2 * costs["meta"]["pairs"] + 1) * costs["meta"]["ntrials"] / P,
+                "episodes_per_rank": costs_mod.sample_items(costs["meta"]) / P,
                 "chunks_max_per_rank": int(max(r.phases[0].chunks.max() for r in results.values())),
                 "measured_chunk_share": mean(lambda v: results[v].phases[0].measured_share),
                 "lost_ms": {k: 1e3 * v / P for k, v in lost.items()},  # per rank: adds to T(P) - T(1)/P

@@ -24,7 +24,8 @@ import numpy as np
 from evoseed.evaluation.plan import chunk_genotypes, folded_chunks, phase_chunks
 from evoseed.evaluation.schedule import guided_chunks, node_ranges
 from evoseed.evaluation.wire import values_sent_per_rank
-from evoseed.bench.scale.costs import CHUNK_COLUMNS, FOLDED, TAIL_COLUMNS, ChunkCost, fit_nonnegative, node_groups, pairs_built
+from evoseed.bench.scale.costs import (CHUNK_COLUMNS, FOLDED, TAIL_COLUMNS, ChunkCost, fit_nonnegative, node_groups,
+                                       pairs_built, sample_items)
 from evoseed.bench.scale.network import Network
 
 
@@ -136,7 +137,7 @@ def folds_test(meta: dict) -> bool:
 
 def _config(meta: dict):
     """The config fields :func:`phase_chunks` reads, from a costs file's meta."""
-    return SimpleNamespace(adapt=SimpleNamespace(sample_size=meta["pairs"]),
+    return SimpleNamespace(adapt=SimpleNamespace(sample_size=meta["pairs"], evalcenter=int(meta.get("evalcenter", 1))),
                            policy=SimpleNamespace(ntrials=meta["ntrials"], nttrials=meta["nttrials"]))
 
 
@@ -263,7 +264,7 @@ def _edges(meta: dict, ranks: int, cores_per_node: int, phase: int, min_chunk: i
     if min_chunk <= 1:
         return phase_edges(meta, ranks, cores_per_node, phase)
     groups = node_groups(ranks, cores_per_node)
-    samples = (2 * meta["pairs"] + 1) * meta["ntrials"]
+    samples = sample_items(meta)
     items = {0: samples, 1: meta["nttrials"], FOLDED: samples + meta["nttrials"]}[phase]
     cap = (chunk_genotypes(meta["nparams"]) - 4) * meta["ntrials"] if phase != 1 else None
     # at most ``min_chunk`` episodes, and no more than a node's share of its range: every rank gets work
