@@ -14,7 +14,8 @@ pytest.importorskip("pybullet")
 pytest.importorskip("gym")
 pytest.importorskip("pybullet_envs")
 
-from test_bullet import actions, independent_potential, joints_at_limit, run  # noqa: E402
+# envs: test_bullet's fixture, one env a name for the module
+from test_bullet import actions, envs, independent_potential, joints_at_limit, run  # noqa: E402,F401
 
 from evoseed.envs.bullet import (STOCK_PREFIX, V5_IDS, HalfCheetahRule, is_bullet_id,  # noqa: E402
                                  make_bullet_env, parse_bullet_id)
@@ -22,21 +23,6 @@ from evoseed.envs.bullet_v5 import HalfCheetahV5, HumanoidV5  # noqa: E402
 
 V5_NAMES = ("HopperBulletEnv-v5", "Walker2DBulletEnv-v5", "HalfCheetahBulletEnv-v5", "AntBulletEnv-v5",
             "HumanoidBulletEnv-v5")  # evorobotpy2's pybullet/init.py
-
-
-@pytest.fixture(scope="module")
-def envs():
-    made = {}
-
-    def get(name, **kw):
-        key = (name, tuple(sorted(kw.items())))
-        if key not in made:
-            made[key] = make_bullet_env(name, 1000, **kw)
-        return made[key]
-
-    yield get
-    for env in made.values():
-        env.close()
 
 
 def joint_positions(stock):

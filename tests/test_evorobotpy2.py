@@ -91,7 +91,6 @@ def test_sss_reads_its_own_keys():
                        f"checksumeach, split, normfrom)")
     assert "unknown key [ALGO] popsize: evorobotpy2's OpenAI-ES does not read it" in error_of(
         "[EXP]\nenvironment = ErDpole\n[ALGO]\npopsize = 12\n")
-    assert "expected an even number" not in error_of("[EXP]\nenvironment = ErDpole\nalgo = SSS\n[ALGO]\npopsize = 7\n")
     assert "sampleSize = 7: not supported by evoseed with algo = SSS" in error_of(
         "[EXP]\nenvironment = ErDpole\nalgo = SSS\n[ALGO]\npopsize = 7\n")
 

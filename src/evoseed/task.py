@@ -58,6 +58,8 @@ class DoublePoleVariant:
 
 #: The double pole's action range (lib/dpole.cpp ``Problem::Problem``: m_low, m_high), where binned outputs lie.
 DOUBLE_POLE_ACTION_RANGE = (-1.0, 1.0)
+#: Where binned outputs lie in evorobotpy2's files, whatever the task (its bin/policy.py: low, high)
+EVOROBOTPY2_BINS_RANGE = (-1.0, 1.0)
 
 #: Double-pole tasks by ``[ADAPT] environment`` name.
 DOUBLE_POLE_TASKS = {
@@ -203,8 +205,7 @@ class GymTask(Task):
         nbins = config.policy.nbins
         try:
             actions = gym_rollouts.ActionMap(env.observation_space, env.action_space, config.policy.out_type, nbins)
-            # evorobotpy2's bin/policy.py gives evonet low = -1 and high = 1 whatever the env's bounds
-            bins_range = DOUBLE_POLE_ACTION_RANGE if config.evorobotpy2 else _bins_range(env, actions, nbins)
+            bins_range = EVOROBOTPY2_BINS_RANGE if config.evorobotpy2 else _bins_range(env, actions, nbins)
         except gym_rollouts.UnsupportedSpace as err:
             env.close()
             raise ConfigError(f"{where}: {err}") from None

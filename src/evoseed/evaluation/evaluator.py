@@ -64,9 +64,9 @@ class Evaluator:
         self.pair_conditions = bool(config.adapt.symseed)  # a pair's two candidates meet the same episodes
         self.centre = bool(config.adapt.evalcenter)  # the centroid is evaluated after the candidates
         # normfrom = test: the test's allowance a generation, 1% of a sample phase's candidate episodes
-        # (plan.collecting); set again from each sample phase's candidates
+        # (plan.collecting); set by each sample phase, which precedes its generation's test
         self.norm_source = config.adapt.normfrom
-        self.norm_quota = 2 * config.adapt.sample_size * self.ntrials / 100.0
+        self.norm_quota = 0.0
         self.normalize = task.network.normalize
         self.stats_width = 2 * task.ninputs + 1
         self.groups = comm.node_groups()

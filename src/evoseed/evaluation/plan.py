@@ -144,15 +144,24 @@ def test_collecting_count(generation: int, quota: float, nttrials: int) -> int:
     """How many of generation ``generation``'s generalisation episodes (the first ones) feed the observation
     statistics with ``normfrom = test``: evorobotpy2's bin/openaies.py raises a float allowance by ``quota``
     (1% of a generation's sample episodes) each generation and collects in the test's episodes while the
-    episodes collected so far are fewer than the allowance. Its float sum, step by step."""
-    allowance, collected, now = 0.0, 0, 0
-    for _ in range(generation):
+    episodes collected so far are fewer than the allowance. Its float sum, step by step: the sums are kept from
+    one generation to the next (a run asks for generations in order), and a resume's first call sums from 1."""
+    start, allowance, collected, now = _quota_sums.get((quota, nttrials), (0, 0.0, 0, 0))
+    if start > generation:
+        start, allowance, collected, now = 0, 0.0, 0, 0
+    for _ in range(start, generation):
         allowance += quota
         now = 0
         while now < nttrials and collected + now < allowance:
             now += 1
         collected += now
+    _quota_sums[(quota, nttrials)] = (generation, allowance, collected, now)
     return now
+
+
+#: (quota, nttrials) -> the sums of test_collecting_count after its last generation: (generation, allowance,
+#: collected, that generation's count)
+_quota_sums: dict[tuple[float, int], tuple[int, float, int, int]] = {}
 
 
 def collecting(normalize: bool, seed: int, generation: int, phase: int, items: int,
